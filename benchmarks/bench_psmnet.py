@@ -1,19 +1,24 @@
-"""PSMNet on CPU: forward time, peak memory, and the guided stereo modulation's share of it.
+"""PSMNet on CPU: gstereo against the official code (same weights), peak memory, the guide's share.
 
-    python benchmarks/bench_psmnet.py [--height 384 --width 1248] [--model psmnet] [--amp] [--threads N]
+    python benchmarks/bench_psmnet.py [--official DIR] [--height 384 --width 1248] [--repeats 2]
+                                      [--model psmnet] [--amp] [--threads N] [--json F]
 
-Each measurement runs in a fresh child process (so peak memory is not hidden by an earlier one):
-one eval forward under ``torch.inference_mode`` without guide, one with 5% hints, and
-``gstereo.guidance.guide`` alone on the real (B, 2F, D/4, H/4, W/4) volume, in place as at
-inference. The goal: modulation <= 1% of a forward.
+``--official DIR`` is a checkout of https://github.com/JiaRenChang/PSMNet (not vendored; without
+it that side is skipped). Each measurement is one eval forward in a fresh child process (so peak
+memory is not hidden by an earlier one), under ``torch.inference_mode``, on the same random
+weights (the official initialisation, seed 0, BatchNorm statistics from one train-mode forward;
+saved once, loaded strictly by both sides) and the same random images. The sides alternate
+``--repeats`` times (gstereo, official, gstereo, ...) so load from other jobs hits both alike; the
+ratio is of medians. gstereo runs with ``align_corners=False`` like the official code on PyTorch
+>= 0.4.1, so their outputs can be compared. The official code runs unmodified except that ``Tensor.cuda`` is made a no-op (it calls ``.cuda()`` inside its forward).
+Then, once each: gstereo with 5% hints (``guided``) and ``gstereo.guidance.guide`` alone on the
+real (B, 2F, D/4, H/4, W/4) volume, in place as at inference (goal: modulation <= 1% of a forward).
+``--amp`` adds a gstereo bf16-autocast forward and its largest difference from fp32 (px).
 
-Peak memory = the child's peak resident set (``resource.getrusage(RUSAGE_SELF).ru_maxrss``) minus
-its resident set just before the forward (model and inputs built), i.e. what the forward adds
-(not given for ``guide-alone``, whose child peaked while building the volume; in place, the guide
-adds one (B, D/4, H/4, W/4) float32 weight, 1/64 of the volume).
-Times: wall seconds and process CPU seconds (the CPU figure is steadier on a shared machine).
-One pass, no warm-up (at 384x1248 a second pass would cost another ~20 s per case; oneDNN
-kernel creation is a small part of that). Default size 384x1248, the reference's KITTI size.
+Peak memory = the child's peak resident set (``getrusage`` maxrss) minus its resident set just
+before the forward, i.e. what the forward adds. Times: wall and process CPU seconds (CPU seconds
+are steadier on a shared machine; with N threads they are about N x wall). One pass per child,
+no warm-up: at 384x1248 a forward takes tens of seconds, oneDNN kernel creation a small part.
 """
 
 from __future__ import annotations
@@ -22,9 +27,15 @@ import argparse
 import json
 import multiprocessing as mp
 import os
+import queue
 import resource
+import statistics
+import sys
+import tempfile
 import time
-from typing import Any, Dict
+from typing import Any, Dict, List
+
+import numpy as np
 
 
 def _rss_mb() -> float:
@@ -36,77 +47,187 @@ def _peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
 
-def _case(args: Dict[str, Any], what: str, queue) -> None:
+def _official_model(root: str, maxdisp: int):
+    """The official stacked-hourglass PSMNet from a checkout at ``root``, runnable on CPU."""
+    import torch
+
+    torch.Tensor.cuda = lambda self, *a, **k: self  # the official forward calls .cuda()
+    sys.path.insert(0, root)
+    from models import stackhourglass  # noqa: PLC0415 -- the official package
+
+    return stackhourglass(maxdisp)
+
+
+def _gstereo_model(name: str):
+    """gstereo's network with both upsamplings at ``align_corners=False``, as the official code runs
+    on PyTorch >= 0.4.1 (``F.upsample``'s default); same cost as any other setting."""
+    from gstereo.networks.psmnet import PSMNet, default_cfgs
+
+    return PSMNet(dict(default_cfgs[name], align_corners=False, name=name))
+
+
+def _calibrate(model) -> None:
+    """BatchNorm running statistics from one train-mode forward (2 random 128x256 pairs), so that
+    activations have a trained network's scale instead of growing through the residual stacks."""
+    import torch
+
+    for m in model.modules():
+        if isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
+            m.momentum = 1.0
+    with torch.no_grad():
+        model.train()(torch.rand(2, 3, 128, 256), torch.rand(2, 3, 128, 256))
+    model.eval()
+
+
+def _case(args: Dict[str, Any], what: str, results) -> None:
     import torch
 
     from gstereo import guidance
-    from gstereo.networks import create_model
-    from gstereo.networks.base import InputPadder
+    from gstereo.networks.base import InputPadder, normalize
 
     torch.set_num_threads(args["threads"])
-    torch.manual_seed(0)
-    B, H, W = 1, args["height"], args["width"]
-    model = create_model(args["model"]).eval()
-    left, right = torch.rand(B, 3, H, W), torch.rand(B, 3, H, W)
-    hints = torch.rand(B, 1, H, W) * (model.cfg["maxdisp"] - 1)
-    valid = (torch.rand(B, 1, H, W) < args["density"]).float()
-    amp = torch.autocast("cpu", dtype=torch.bfloat16, enabled=args["amp"])
-    out: Dict[str, Any] = {"case": what}
+    data = torch.load(args["inputs"])
+    left, right, hints, valid = data["left"], data["right"], data["hints"], data["valid"]
+    H, W = left.shape[-2:]
+    model = _gstereo_model(args["model"])
+    cfg = model.cfg
+    if what == "official":
+        model = _official_model(args["official"], cfg["maxdisp"])
+    model.load_state_dict(torch.load(args["weights"]), strict=True)
+    model.eval()
+    pad = InputPadder(H, W, cfg["multiple"], cfg["pad"])
+    xl, xr = (pad.pad(normalize(x, cfg["mean"], cfg["std"])) for x in (left, right))
+    amp = torch.autocast("cpu", dtype=torch.bfloat16, enabled=what == "bf16")
+    out: Dict[str, Any] = {"case": what, "threads": torch.get_num_threads()}
+    disp = None
     with torch.inference_mode(), amp:
         if what == "guide-alone":
-            pad = InputPadder(H, W, model.cfg["multiple"], model.cfg["pad"])
-            vol = model.cost_volume(pad.pad(left), pad.pad(right)).float()
+            vol = model.cost_volume(xl, xr)
             out["volume_shape"] = list(vol.shape)
             out["volume_mib"] = vol.numel() * vol.element_size() / 2**20
+            gl, vl = pad.pad(hints), pad.pad(valid)
             before, t0, c0 = _rss_mb(), time.perf_counter(), time.process_time()
-            guidance.guide(vol, pad.pad(hints), pad.pad(valid), stride=4, k=10.0, c=1.0,
-                           mode=model.cfg["guide_mode"], inplace=True)
+            guidance.guide(vol, gl, vl, stride=4, k=10.0, c=1.0, mode=cfg["guide_mode"], inplace=True)
+        elif what == "official":
+            before, t0, c0 = _rss_mb(), time.perf_counter(), time.process_time()
+            disp = pad.unpad(model(xl, xr).unsqueeze(1))
         else:
             g, v = (hints, valid) if what == "guided" else (None, None)
             before, t0, c0 = _rss_mb(), time.perf_counter(), time.process_time()
-            model(left, right, g, v)
+            disp = model(left, right, g, v)
     out.update(wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0,
                peak_mib=None if what == "guide-alone" else _peak_mb() - before)
-    queue.put(out)
+    if disp is not None:
+        out["disp"] = os.path.join(os.path.dirname(args["inputs"]), f"{what}.npy")
+        np.save(out["disp"], disp.float().numpy())
+    results.put(out)
+
+
+def _child(args: Dict[str, Any], what: str) -> Dict[str, Any]:
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    p = ctx.Process(target=_case, args=(args, what, q))
+    p.start()
+    while True:
+        try:
+            out = q.get(timeout=1.0)
+            break
+        except queue.Empty:
+            if not p.is_alive():
+                raise SystemExit(f"error: the {what!r} case failed (exit code {p.exitcode}; traceback above)")
+    p.join()
+    return out
+
+
+def _max_diff(a: Dict[str, Any], b: Dict[str, Any]) -> float:
+    return float(np.abs(np.load(a["disp"]) - np.load(b["disp"])).max())
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--official", default=None, help="checkout of JiaRenChang/PSMNet (omit: skip that side)")
     ap.add_argument("--height", type=int, default=384)
     ap.add_argument("--width", type=int, default=1248)
+    ap.add_argument("--repeats", type=int, default=2, help="alternating gstereo / official forwards per side")
     ap.add_argument("--model", default="psmnet")
     ap.add_argument("--density", type=float, default=0.05, help="hint density of the guided run")
-    ap.add_argument("--amp", action="store_true", help="bf16 autocast")
+    ap.add_argument("--amp", action="store_true", help="also time a bf16-autocast gstereo forward")
+    ap.add_argument("--no-guide", action="store_true", help="skip the guided and guide-alone cases")
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--json", dest="json_out", default=None, help="also write the results to this JSON file")
     a = ap.parse_args()
-    args = vars(a)
-    ctx = mp.get_context("spawn")
-    rows = []
-    for what in ("unguided", "guided", "guide-alone"):
-        q = ctx.Queue()
-        p = ctx.Process(target=_case, args=(args, what, q))
-        p.start()
-        rows.append(q.get())
-        p.join()
-    base = rows[0]
-    by = {r["case"]: r for r in rows}
-    share_alone = by["guide-alone"]["cpu_s"] / base["cpu_s"]
-    share_diff = (by["guided"]["cpu_s"] - base["cpu_s"]) / base["cpu_s"]
-    print(f"{a.model} {a.height}x{a.width} {'bf16' if a.amp else 'fp32'}, {a.threads} threads, "
-          f"volume {by['guide-alone']['volume_shape']} ({by['guide-alone']['volume_mib']:.0f} MiB fp32)")
-    print(f"{'case':<12} {'wall s':>8} {'cpu s':>8} {'peak +MiB':>10}")
-    for r in rows:
-        peak = "-" if r["peak_mib"] is None else f"{r['peak_mib']:.0f}"
-        print(f"{r['case']:<12} {r['wall_s']:>8.3f} {r['cpu_s']:>8.3f} {peak:>10}")
-    print(f"modulation share of a forward (CPU s): guide alone {100 * share_alone:.2f}%, "
-          f"guided - unguided {100 * share_diff:+.2f}% (noisy)  [goal <= 1%]")
+    if a.official and not os.path.isfile(os.path.join(a.official, "models", "stackhourglass.py")):
+        raise SystemExit(f"error: {a.official} is not a PSMNet checkout (no models/stackhourglass.py)")
+    if a.official and min(a.height, a.width) < 256:
+        raise SystemExit("error: the official code needs height and width >= 256 (its 64x64 SPP pooling at 1/4)")
+    if a.official and a.model != "psmnet":
+        raise SystemExit("error: --official compares the full model only (--model psmnet)")
+
+    import torch
+
+    from gstereo.precision import bf16_native
+
+    with tempfile.TemporaryDirectory() as tmp:
+        torch.manual_seed(0)
+        model = _gstereo_model(a.model)
+        _calibrate(model)
+        B, H, W = 1, a.height, a.width
+        inputs = {"left": torch.rand(B, 3, H, W), "right": torch.rand(B, 3, H, W),
+                  "hints": torch.rand(B, 1, H, W) * (model.cfg["maxdisp"] - 1)}
+        inputs["valid"] = (torch.rand(B, 1, H, W) < a.density).float()
+        args = dict(vars(a), inputs=os.path.join(tmp, "inputs.pt"), weights=os.path.join(tmp, "weights.pt"))
+        torch.save(inputs, args["inputs"])
+        torch.save(model.state_dict(), args["weights"])
+        del model, inputs
+
+        sides = ["gstereo"] + (["official"] if a.official else [])
+        extra = ([] if a.no_guide else ["guided", "guide-alone"]) + (["bf16"] if a.amp else [])
+        print(f"{a.model} {H}x{W} fp32, {a.threads} threads per side, {a.repeats} alternating repeats"
+              f"{'; this CPU only emulates bf16 (slow)' if a.amp and not bf16_native() else ''}")
+        print(f"{'case':<12} {'wall s':>8} {'cpu s':>8} {'peak +MiB':>10}")
+        rows: List[Dict[str, Any]] = []
+        for what in sides * a.repeats + extra:
+            r = _child(args, what)
+            rows.append(r)
+            peak = "-" if r["peak_mib"] is None else f"{r['peak_mib']:.0f}"
+            print(f"{r['case']:<12} {r['wall_s']:>8.3f} {r['cpu_s']:>8.3f} {peak:>10}", flush=True)
+
+        by: Dict[str, List[Dict[str, Any]]] = {}
+        for r in rows:
+            by.setdefault(r["case"], []).append(r)
+        med = {k: {m: statistics.median(r[m] for r in v) for m in ("wall_s", "cpu_s")} for k, v in by.items()}
+        res: Dict[str, Any] = {"setup": {k: v for k, v in args.items() if k not in ("inputs", "weights")},
+                               "rows": [{k: v for k, v in r.items() if k != "disp"} for r in rows]}
+        g = by["gstereo"][0]
+        if a.official:
+            o = by["official"]
+            res["time_ratio_wall"] = med["gstereo"]["wall_s"] / med["official"]["wall_s"]
+            res["time_ratio_cpu"] = med["gstereo"]["cpu_s"] / med["official"]["cpu_s"]
+            res["peak_ratio"] = by["gstereo"][0]["peak_mib"] / o[0]["peak_mib"]
+            res["max_diff_px"] = _max_diff(g, o[0])
+            per_pair = [x["wall_s"] / y["wall_s"] for x, y in zip(by["gstereo"], o)]
+            print(f"gstereo / official: time {res['time_ratio_wall']:.3f} wall, {res['time_ratio_cpu']:.3f} CPU s "
+                  f"(medians; per pair, wall: {', '.join(f'{x:.3f}' for x in per_pair)})  [goal <= 0.85]")
+            print(f"  peak memory {res['peak_ratio']:.2f}x; outputs differ by at most {res['max_diff_px']:.2e} px"
+                  "  [goal <= 1e-4]")
+        if not a.no_guide:
+            alone, guided = by["guide-alone"][0], by["guided"][0]
+            res["share_guide_alone"] = alone["cpu_s"] / med["gstereo"]["cpu_s"]
+            res["share_guided_minus_unguided"] = guided["cpu_s"] / med["gstereo"]["cpu_s"] - 1
+            print(f"volume {alone['volume_shape']} ({alone['volume_mib']:.0f} MiB fp32); modulation share of a "
+                  f"forward (CPU s): guide alone {100 * res['share_guide_alone']:.2f}%, guided - unguided "
+                  f"{100 * res['share_guided_minus_unguided']:+.2f}% (noisy)  [goal <= 1%]")
+        if a.amp:
+            bf = by["bf16"][0]
+            res["bf16_time_ratio_cpu"] = bf["cpu_s"] / med["gstereo"]["cpu_s"]
+            res["bf16_max_diff_px"] = _max_diff(g, bf)
+            print(f"bf16 autocast / fp32: time {res['bf16_time_ratio_cpu']:.3f} (CPU s); outputs differ by at most "
+                  f"{res['bf16_max_diff_px']:.3f} px")
     if a.json_out:
-        res = {"setup": args, "rows": rows, "share_guide_alone": share_alone, "share_guided_minus_unguided": share_diff}
-        tmp = a.json_out + ".tmp"
-        with open(tmp, "w") as f:
+        tmp_out = a.json_out + ".tmp"
+        with open(tmp_out, "w") as f:
             json.dump(res, f, indent=1)
-        os.replace(tmp, a.json_out)
+        os.replace(tmp_out, a.json_out)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
-"""Atomic file writes: temp file in the same folder, fsync, then ``os.replace``.
+"""Atomic file writes (temp file + fsync + ``os.replace``) and output folders checked up front.
 
-A reader never sees a half-written file and a crash never corrupts an existing one.
+A reader never sees a half-written file and a crash never corrupts an existing one. Files get
+the mode any other tool would give them (``0666`` less the user's umask), not the temp file's 0600.
 """
 
 from __future__ import annotations
@@ -10,7 +11,15 @@ import tempfile
 from pathlib import Path
 from typing import Callable, IO, Union
 
+from .errors import GStereoError
+
 PathLike = Union[str, Path]
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write(path: PathLike, write: Callable[[IO[bytes]], None]) -> Path:
@@ -22,6 +31,7 @@ def atomic_write(path: PathLike, write: Callable[[IO[bytes]], None]) -> Path:
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
+            os.fchmod(f.fileno(), 0o666 & ~_umask())
             os.fsync(f.fileno())
         os.replace(tmp, p)
     except BaseException:
@@ -37,3 +47,21 @@ def atomic_write_bytes(path: PathLike, data: bytes) -> Path:
 
 def atomic_write_text(path: PathLike, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def require_writable_dir(path: PathLike, what: str) -> Path:
+    """Create folder ``path`` if needed and check that files can be written in it, before any work.
+
+    ``what`` names it in the error (e.g. ``"--results"``). Raises :class:`GStereoError` when it is
+    a file, sits below a file, or cannot be written.
+    """
+    p = Path(path).expanduser()
+    if p.exists() and not p.is_dir():
+        raise GStereoError(f"{what} {p} is a file, not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=p):
+            pass
+    except OSError as e:
+        raise GStereoError(f"{what} {p} is not a writable folder: {e.strerror or e}") from None
+    return p

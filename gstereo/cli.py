@@ -13,6 +13,8 @@ from typing import List, Optional
 
 import typer
 
+from .errors import EXIT_FAILED
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
@@ -25,33 +27,58 @@ def _fail(msg: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
+def _usage_message(e: Exception) -> str:
+    """One line for a click-style usage error (typer's bundled click or click itself)."""
+    msg = " ".join(str(e.format_message()).split())
+    ctx = getattr(e, "ctx", None)
+    return f"{msg} (see `{ctx.command_path} --help`)" if ctx is not None else msg
+
+
+def _exit_code(e: Exception) -> int:
+    """The contract of :mod:`gstereo.errors` for an exception that left the app, or -1 (a bug)."""
+    from .errors import EXIT_INTERRUPTED, EXIT_USAGE, GStereoError
+
+    if isinstance(e, GStereoError):
+        typer.echo(f"error: {e}".splitlines()[0], err=True)
+        return EXIT_USAGE
+    if isinstance(e, (KeyboardInterrupt, typer.Abort)):
+        return EXIT_INTERRUPTED
+    if hasattr(e, "format_message") and hasattr(e, "exit_code"):  # usage errors; never import click
+        if type(e).__name__ == "NoArgsIsHelpError":
+            typer.echo(e.format_message(), err=True)
+        else:
+            typer.echo(f"error: {_usage_message(e)}", err=True)
+        return EXIT_USAGE
+    if isinstance(e, (OSError, ValueError)):
+        typer.echo(f"error: {e}".splitlines()[0], err=True)
+        return EXIT_USAGE
+    return -1
+
+
+def _warning(message, category, filename, lineno, file=None, line=None) -> None:
+    typer.echo(f"warning: {message}".splitlines()[0], err=True)
+
+
 def main() -> None:
-    """Console entry point: run the Typer app, turning user errors into one-line messages."""
-    from .errors import GStereoError
+    """Console entry point; exit codes as in :mod:`gstereo.errors` (0 done, 1 some runs failed,
+    2 bad input or usage with one ``error: ...`` line, 130 interrupted)."""
+    import warnings
 
+    from .errors import EXIT_INTERRUPTED
+
+    warnings.showwarning = _warning
     try:
-        app(standalone_mode=False)
-    except GStereoError as e:
-        typer.echo(f"error: {e}", err=True)
-        sys.exit(2)
-    except (typer.Exit,) as e:
-        sys.exit(e.exit_code)
-    except typer.Abort:
-        typer.echo("aborted", err=True)
-        sys.exit(130)
-    except KeyboardInterrupt:
-        typer.echo("interrupted: finished runs are saved; run the same command again to resume", err=True)
-        sys.exit(130)
-    except Exception as e:  # click usage errors and anything unexpected
-        import click
-
-        if isinstance(e, click.ClickException):
-            e.show()
-            sys.exit(e.exit_code)
-        if isinstance(e, (OSError, ValueError)):
-            typer.echo(f"error: {e}".splitlines()[0], err=True)
-            sys.exit(2)
-        raise
+        rv = app(standalone_mode=False)
+        code = rv if isinstance(rv, int) and not isinstance(rv, bool) else 0
+    except typer.Exit as e:  # click < 8.2 re-raises Exit in non-standalone mode
+        code = e.exit_code
+    except (Exception, KeyboardInterrupt) as e:
+        code = _exit_code(e)
+        if code < 0:  # a bug: keep its traceback
+            raise
+    if code == EXIT_INTERRUPTED:  # typer turns Ctrl-C into Exit(130)
+        typer.echo("interrupted: finished work is saved; run the same command again to resume", err=True)
+    sys.exit(code)
 
 
 def _key_values(pairs: List[str], what: str) -> dict:
@@ -67,6 +94,35 @@ def _key_values(pairs: List[str], what: str) -> dict:
     return out
 
 
+def _numbers(text: Optional[str], option: str) -> Optional[List[float]]:
+    """``"2,3.5"`` -> ``[2.0, 3.5]``; None stays None; anything else is a one-line error naming ``option``."""
+    if text is None:
+        return None
+    try:
+        vals = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        vals = []
+    if not vals:
+        _fail(f"{option} takes comma-separated numbers, e.g. 2,3,4, got {text!r}")
+    return vals
+
+
+_TRUST_HELP = ("read --weights / --init even when they hold Python objects beyond weights (full unpickling: "
+               "any code in the file runs; only for files you trust)")
+
+
+def _trusted(flag: bool):
+    """Context in which checkpoints are unpickled fully (``--trust-weights``); torch is imported
+    only when it is given."""
+    if not flag:
+        import contextlib
+
+        return contextlib.nullcontext()
+    from .networks.checkpoints import trust_weights
+
+    return trust_weights()
+
+
 def _run_config(**kw):
     from .evaluate import RunConfig
 
@@ -74,7 +130,7 @@ def _run_config(**kw):
     thresholds = kw.pop("thresholds")
     return RunConfig(
         scenes=[s for s in scenes.split(",") if s] if scenes else None,
-        thresholds=[float(t) for t in thresholds.split(",")] if thresholds else None,
+        thresholds=_numbers(thresholds, "--thresholds"),
         **kw,
     )
 
@@ -99,11 +155,33 @@ def _metrics_table(record: dict):
     return t
 
 
+_SAVE_DISP_HELP = ("save every predicted map here in the benchmark's submission layout (KITTI disp_0/*.png, "
+                   "MiddEval3 <split>/<scene>/disp0<NAME>.pfm + time, ETH3D low_res_two_view/<scene>.pfm + .txt; else PFM)")
+_SAVE_DISP_FORMAT_HELP = "npy | pfm | png16: one file <pair>.<ext> per pair instead of the benchmark's layout"
+
+
+def _disp_writer(folder: Optional[Path], fmt: Optional[str], cfg):
+    """The --save-disp writer of a run (None without --save-disp); checks the folder before any work."""
+    from .errors import GStereoError
+    from .submission import DisparityWriter, check_disp_format, default_split, method_name
+
+    if fmt is not None:
+        check_disp_format(fmt)
+        if folder is None:
+            raise GStereoError(f"--save-disp-format {fmt} needs --save-disp DIR")
+    if folder is None:
+        return None
+    return DisparityWriter(folder, cfg.dataset, cfg.split or default_split(cfg.dataset), fmt,
+                           method_name(cfg.model, cfg.guide == "test"))
+
+
 @app.command()
 def run(
     dataset: str = typer.Argument(..., help="kitti12, kitti15, middlebury, eth3d, sceneflow, middlebury-v2, middlebury-2006, tartanair, kitti-raw, synthetic"),
-    model: str = typer.Option("sgm", help="pipeline name (sgm, mccnn-sgm, psmnet, psmnet-tiny, iresnet, iresnet-tiny, marin, martins)"),
+    model: str = typer.Option("sgm", help="pipeline name (sgm, mccnn-sgm, psmnet, psmnet-tiny, iresnet, iresnet-tiny, raft-stereo[-tiny|-realtime|-rvc], opencv-sgbm, marin, martins)"),
     guide: str = typer.Option("none", help="none | test (hints at test time)"),
+    guidance: str = typer.Option("modulation", help="modulation (the paper's, on the cost volume) | vpp (virtual pattern projection into the images)"),
+    vpp_opt: List[str] = typer.Option([], "--vpp-opt", help="VPP option KEY=VALUE (repeatable): wsize=3, alpha=0.4, pattern=random|uniform|histogram, occlusion=true, ..."),
     data_root: Optional[Path] = typer.Option(None, help="folder holding the dataset's official layout"),
     split: Optional[str] = typer.Option(None, help="dataset split / subset (dataset-specific)"),
     scenes: Optional[str] = typer.Option(None, help="comma-separated pair names to keep"),
@@ -125,6 +203,9 @@ def run(
     batch_size: Optional[int] = typer.Option(None, help="networks: pairs per forward (same-size pairs are batched)"),
     results: Path = typer.Option(Path("results"), help="folder for run records"),
     json_out: bool = typer.Option(False, "--json", help="print the run record as one JSON object on stdout"),
+    trust_weights: bool = typer.Option(False, "--trust-weights", help=_TRUST_HELP),
+    save_disp: Optional[Path] = typer.Option(None, "--save-disp", help=_SAVE_DISP_HELP),
+    save_disp_format: Optional[str] = typer.Option(None, "--save-disp-format", help=_SAVE_DISP_FORMAT_HELP),
 ) -> None:
     """Run one pipeline over a dataset split, write its run record, print its metrics."""
     import json
@@ -132,7 +213,8 @@ def run(
     from .evaluate import run_split
 
     cfg = _run_config(
-        dataset=dataset, model=model, guide=guide, data_root=str(data_root) if data_root else None,
+        dataset=dataset, model=model, guide=guide, guidance=guidance, vpp=_key_values(vpp_opt, "--vpp-opt"),
+        data_root=str(data_root) if data_root else None,
         split=split, scenes=scenes, weights=str(weights) if weights else None, k=k, c=c, hints=hints,
         density=density, noise=noise, outliers=outliers, seed=seed, max_disp=max_disp,
         thresholds=thresholds, limit=limit, device=device,
@@ -142,13 +224,14 @@ def run(
     )
     if hints_dir:
         cfg.hints = "file"
+    cfg.resolved()  # bad numbers and names fail here, before torch is imported
     if guide == "test" and density == 0:
         typer.echo("warning: --density 0 gives no hints: the guided run equals the baseline", err=True)
-    from .networks import list_models
-
-    if weights is None and model in list_models():
-        typer.echo(f"warning: no --weights: {model} is randomly initialised, its disparities mean nothing", err=True)
-    record = run_split(cfg, results_dir=results, progress=not json_out)
+    writer = _disp_writer(save_disp, save_disp_format, cfg)
+    with _trusted(trust_weights):
+        record = run_split(cfg, results_dir=results, progress=not json_out, on_pair=writer and writer.on_pair)
+    if writer:
+        typer.echo(f"wrote {len(writer.written)} files to {save_disp} ({writer.layout} layout)", err=True)
     if json_out:
         typer.echo(json.dumps(record))
     else:
@@ -158,9 +241,50 @@ def run(
 
 
 @app.command()
+def predict(
+    dataset: str = typer.Argument(..., help="dataset name (as in `gstereo run`)"),
+    data_root: Optional[Path] = typer.Option(None, help="folder holding the dataset's official layout"),
+    split: Optional[str] = typer.Option(None, help="a split without GT: testing (KITTI, ETH3D), testQ|H|F (MiddEval3)"),
+    model: str = typer.Option("sgm", help="pipeline name"),
+    weights: Optional[Path] = typer.Option(None, help="network checkpoint"),
+    hints: Optional[str] = typer.Option(None, help="lidar (the pair's Velodyne scan); with --hints-dir: file"),
+    hints_dir: Optional[Path] = typer.Option(None, help="your own hints: <dir>/<pair>.png (KITTI 16-bit) | .pfm | .npy"),
+    k: float = typer.Option(10.0, help="modulation peak gain"),
+    c: float = typer.Option(1.0, help="modulation width, full-resolution px"),
+    seed: int = typer.Option(0),
+    max_disp: Optional[int] = typer.Option(None, help="disparity range (default: the dataset's)"),
+    scenes: Optional[str] = typer.Option(None, help="comma-separated pair names to keep"),
+    limit: Optional[int] = typer.Option(None, help="only the first N pairs"),
+    model_opt: List[str] = typer.Option([], "--model-opt", help="pipeline option KEY=VALUE (repeatable)"),
+    data_opt: List[str] = typer.Option([], "--data-opt", help="dataset option KEY=VALUE (repeatable)"),
+    device: str = typer.Option("cpu", help="cpu | cuda"),
+    save_disp: Path = typer.Option(Path("submission"), "--save-disp", help=_SAVE_DISP_HELP),
+    save_disp_format: Optional[str] = typer.Option(None, "--save-disp-format", help=_SAVE_DISP_FORMAT_HELP),
+    trust_weights: bool = typer.Option(False, "--trust-weights", help=_TRUST_HELP),
+) -> None:
+    """Predict a split without GT (a benchmark's test set) into its submission layout: no metrics, hints only from files or LiDAR."""
+    from .submission import predict_split
+
+    cfg = _run_config(
+        dataset=dataset, model=model, guide="test" if hints_dir or hints else "none",
+        data_root=str(data_root) if data_root else None, split=split, scenes=scenes,
+        weights=str(weights) if weights else None, k=k, c=c, hints="file" if hints_dir else hints, seed=seed,
+        max_disp=max_disp, thresholds=None, limit=limit, device=device,
+        hint_kwargs={"dir": str(hints_dir)} if hints_dir else {},
+        model_kwargs=_key_values(model_opt, "--model-opt"), dataset_kwargs=_key_values(data_opt, "--data-opt"),
+    )
+    writer = _disp_writer(save_disp, save_disp_format, cfg)
+    with _trusted(trust_weights):
+        out = predict_split(cfg, writer)
+    typer.echo(f"wrote {len(out['files'])} files for {out['pairs']} pairs to {save_disp} ({writer.layout} layout, "
+               f"{out['seconds_per_pair']:.2f} s/pair)")
+
+
+@app.command()
 def show(
     dataset: str = typer.Argument(..., help="dataset name (as in `gstereo run`)"),
-    out: Path = typer.Option(Path("results/show.png"), help="PNG to write"),
+    out: Path = typer.Option(Path("results/show.png"), help="figure to write (.png | .pdf | .svg)"),
+    dpi: int = typer.Option(120, min=20, max=600, help="PNG resolution (dots per inch of the 8-inch-wide figure)"),
     index: int = typer.Option(0, help="which pair of the split"),
     model: str = typer.Option("sgm"),
     guide: str = typer.Option("test", help="none | test"),
@@ -176,8 +300,9 @@ def show(
     model_opt: List[str] = typer.Option([], "--model-opt", help="pipeline option KEY=VALUE (repeatable)"),
     data_opt: List[str] = typer.Option([], "--data-opt", help="dataset option KEY=VALUE (repeatable)"),
     device: str = typer.Option("cpu"),
+    trust_weights: bool = typer.Option(False, "--trust-weights", help=_TRUST_HELP),
 ) -> None:
-    """Write a PNG panel of one pair like the paper's figures: image, disparity with bad-N/avg, error, hints."""
+    """Write a figure of one pair like the paper's: image, disparity with bad-N/avg, error (colour bars in px), hints."""
     from .evaluate import RunConfig, build_dataset, build_pipeline, make_hints, _max_disp
     from . import metrics as M, viz
 
@@ -191,22 +316,22 @@ def show(
     if not 0 <= index < len(ds):
         _fail(f"--index {index} out of range: {dataset} has {len(ds)} pairs")
     sample = ds[index]
-    g, m = make_hints(sample, cfg, index)
+    g, m = make_hints(sample, cfg)
     md = _max_disp(sample, cfg, ds)
-    pipe = build_pipeline(cfg)
+    with _trusted(trust_weights):
+        pipe = build_pipeline(cfg)
     pipe.prepare(sample)
     guided = guide == "test" and m.any()
     pred = pipe.predict(sample.left, sample.right, g if guided else None, m if guided else None, k, c, md)
     met = M.counts_to_metrics(M.error_counts(pred, sample.disp, sample.valid, cfg.thresholds), cfg.thresholds)
     title = f"{model}{'-gd' if guided else ''} {dataset}/{sample.name}"
-    img = viz.panel(sample.left, pred, sample.disp, sample.valid, g, m, met, title, max_disp=md)
-    viz.save_png(out, img)
+    out = viz.save_figure(viz.panel(sample.left, pred, sample.disp, sample.valid, g, m, met, title), out, dpi=dpi)
     typer.echo(f"wrote {out}  ({title}: " + ", ".join(f"{k_}={v:.2f}" for k_, v in met.items() if k_ != "n") + ")")
 
 
 @app.command()
 def train(
-    model: str = typer.Option("psmnet-tiny", help="network name (psmnet, psmnet-tiny, iresnet, iresnet-tiny)"),
+    model: str = typer.Option("psmnet-tiny", help="network name (psmnet, psmnet-tiny, iresnet, iresnet-tiny, raft-stereo, raft-stereo-tiny)"),
     dataset: str = typer.Option("synthetic", help="training dataset (synthetic, sceneflow, kitti12, kitti15, ...)"),
     data_root: Optional[Path] = typer.Option(None, help="folder holding the dataset's official layout"),
     split: Optional[str] = typer.Option(None, help="dataset split (dataset-specific)"),
@@ -214,6 +339,8 @@ def train(
     model_opt: List[str] = typer.Option([], "--model-opt", help="model option KEY=VALUE, repeatable (e.g. maxdisp=192)"),
     recipe: str = typer.Option("cpu-tiny", help="cpu-tiny | cpu-tiny-iresnet | cpu-tiny-ft | psmnet-sceneflow | psmnet-kitti-ft | iresnet-sceneflow | iresnet-kitti-ft"),
     guide: str = typer.Option("none", help="none | train (hints sampled from GT on the fly)"),
+    guidance: str = typer.Option("modulation", help="modulation (-gd-tr) | vpp (hints painted into the crops, -vpp-tr)"),
+    vpp_opt: List[str] = typer.Option([], "--vpp-opt", help="VPP option KEY=VALUE (repeatable), e.g. wsize=7"),
     density: Optional[float] = typer.Option(None, help="hint density, fraction of the image (default 0.05; KITTI 0.15, then pixels without GT dropped)"),
     k: float = typer.Option(10.0, help="modulation peak gain"),
     c: float = typer.Option(1.0, help="modulation width, full-resolution px"),
@@ -232,30 +359,50 @@ def train(
     workers: int = typer.Option(0, help="DataLoader worker processes"),
     save_every: int = typer.Option(100, help="steps between checkpoints (0: only at the end)"),
     threads: Optional[int] = typer.Option(None, help="torch CPU threads"),
+    log_every: Optional[int] = typer.Option(None, help="steps between scalar rows in <out>/train_log.csv (+ TensorBoard with the tensorboard extra) and plain lines off a terminal (default: ~20 per run)"),
+    trust_weights: bool = typer.Option(False, "--trust-weights", help=_TRUST_HELP),
 ) -> None:
     """Train a network, plain or guided (--guide train); multi-GPU / multi-node via torchrun."""
-    from .training import TrainConfig, train as run_training
+    from .atomic import require_writable_dir
 
     size = None
     if crop:
         h, sep, w = crop.lower().partition("x")
-        if not sep or not h.isdigit() or not w.isdigit():
-            _fail(f"--crop takes HxW, e.g. 256x512, got {crop!r}")
+        if not sep or not h.isdigit() or not w.isdigit() or int(h) < 1 or int(w) < 1:
+            _fail(f"--crop takes HxW with positive sizes, e.g. 256x512, got {crop!r}")
         size = (int(h), int(w))
+    for name, v in (("--lr", lr), ("--max-minutes", max_minutes), ("--k", k), ("--c", c)):
+        if v is not None and not v > 0:
+            _fail(f"{name} must be > 0, got {v}")
+    for name, v, least in (("--save-every", save_every, 0), ("--workers", workers, 0), ("--threads", threads, 1)):
+        if v is not None and v < least:
+            _fail(f"{name} must be >= {least}, got {v}")
+    require_writable_dir(out, "--out (the run folder)")
+    from .training import TrainConfig, train as run_training
+
     cfg = TrainConfig(
         model=model, dataset=dataset, data_root=str(data_root) if data_root else None, split=split,
         dataset_kwargs=_key_values(data_opt, "--data-opt"), model_kwargs=_key_values(model_opt, "--model-opt"),
-        recipe=recipe, guide=guide, density=density, k=k, c=c, init=str(init) if init else None, out=str(out),
+        recipe=recipe, guide=guide, guidance=guidance, vpp=_key_values(vpp_opt, "--vpp-opt"), density=density,
+        k=k, c=c, init=str(init) if init else None, out=str(out),
         epochs=epochs, steps=steps, max_minutes=max_minutes, batch_size=batch_size, lr=lr, crop=size, seed=seed,
         device=device, amp=amp, resume=resume, num_workers=workers, save_every=save_every, threads=threads,
+        log_every=log_every,
     )
-    path = run_training(cfg)
+    try:
+        with _trusted(trust_weights):
+            path = run_training(cfg)
+    except ValueError as e:  # BatchNorm in train mode on a single value per channel
+        if "Expected more than 1 value per channel" not in str(e):
+            raise
+        _fail(f"--batch-size {cfg.batch_size or 'of the recipe'} is too small for {model} at this crop: one of its "
+              "BatchNorm layers sees a single value per channel; use --batch-size 2 or more, or a larger --crop")
     import os
 
     if os.environ.get("RANK", "0") == "0":
-        import torch
+        from .networks.checkpoints import load_state
 
-        st = torch.load(path, map_location="cpu", weights_only=False)
+        st = load_state(path)
         m = st["metrics"]
         typer.echo(f"{path}: step {st['step']}/{st['total_steps']} (epoch {st['epoch']}), loss {m['loss']:.4f}, "
                    f"train EPE {m['epe']:.3f} px, {m['seconds']:.0f} s, {m['pairs_per_s']:.2f} pairs/s"
@@ -267,6 +414,8 @@ def sweep(
     kind: str = typer.Argument(..., help="density | noise | outliers | lidar-sim"),
     dataset: str = typer.Argument(..., help="dataset name (as in `gstereo run`), best with dense GT"),
     model: str = typer.Option("sgm", help="pipeline name"),
+    guidance: str = typer.Option("modulation", help="modulation | vpp (virtual pattern projection)"),
+    vpp_opt: List[str] = typer.Option([], "--vpp-opt", help="VPP option KEY=VALUE (repeatable), e.g. wsize=7"),
     data_root: Optional[Path] = typer.Option(None, help="folder holding the dataset's official layout"),
     split: Optional[str] = typer.Option(None),
     scenes: Optional[str] = typer.Option(None, help="comma-separated pair names to keep"),
@@ -281,9 +430,10 @@ def sweep(
     limit: Optional[int] = typer.Option(None, help="first N pairs only"),
     device: str = typer.Option("cpu"),
     results: Path = typer.Option(Path("results"), help="folder for run records (points already there are reused)"),
-    out: Optional[Path] = typer.Option(None, help="PNG curve (default results/sweeps/<kind>-<model>-<dataset>.png)"),
+    out: Optional[Path] = typer.Option(None, help="curve figure, .png | .pdf | .svg (default results/sweeps/<kind>-<model>-<dataset>.png)"),
+    trust_weights: bool = typer.Option(False, "--trust-weights", help=_TRUST_HELP),
 ) -> None:
-    """Robustness sweep: one guided run per value (density, noise, outliers, LiDAR beams), a PNG curve, a table."""
+    """Robustness sweep: one guided run per value (density, noise, outliers, LiDAR beams), a curve figure, a table."""
     from rich.console import Console
     from rich.table import Table
 
@@ -291,20 +441,19 @@ def sweep(
 
     if kind not in SWEEPS:
         _fail(f"unknown sweep {kind!r}; known: {', '.join(SWEEPS)}")
-    try:
-        vals = [float(v) for v in values.split(",") if v] if values else None
-    except ValueError:
-        _fail(f"--values must be comma-separated numbers, got {values!r}")
+    vals = _numbers(values, "--values")
     cfg = _run_config(
-        dataset=dataset, model=model, guide="test", data_root=str(data_root) if data_root else None, split=split,
+        dataset=dataset, model=model, guide="test", guidance=guidance, vpp=_key_values(vpp_opt, "--vpp-opt"),
+        data_root=str(data_root) if data_root else None, split=split,
         scenes=scenes, weights=str(weights) if weights else None, k=k, c=c, hints=hints, density=density,
         seed=seed, max_disp=max_disp, thresholds=None, limit=limit, device=device,
     )
-    res = run_sweep(kind, cfg, vals, results_dir=results)
-    png = plot_sweep(res, out or results / "sweeps" / f"{kind}-{model}-{dataset}.png")
+    with _trusted(trust_weights):
+        res = run_sweep(kind, cfg, vals, results_dir=results)
+    png = plot_sweep(res, out or results / "sweeps" / f"{kind}-{model}{'-vpp' if guidance == 'vpp' else ''}-{dataset}.png")
     save_sweep(res, png.with_suffix(".json"))
     m = res["metric"]
-    t = Table(title=f"{model}-gd on {dataset}: {kind} sweep", caption=f"curve: {png} (+ .json) | bad in %, avg in px")
+    t = Table(title=f"{model}-{'vpp' if guidance == 'vpp' else 'gd'} on {dataset}: {kind} sweep", caption=f"curve: {png} (+ .json) | bad in %, avg in px")
     for col in (res["param"], "hints %", f"All {m}", "All avg", f"NoG {m}", "NoG avg", "record"):
         t.add_column(col, justify="right")
     fmt = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
@@ -324,16 +473,25 @@ def _matrix(config: Optional[Path], profile: Optional[str], results: Path, data_
     return load_matrix(str(config) if config else None, profile, results, str(data_root) if data_root else None, check)
 
 
-def _reproduce(tables: List[str], profile, config, results, data_root, shard, threads=None):
+def _reproduce(tables: List[str], profile, config, results, data_root, shard, threads=None, dry_run=False, jobs=None):
     from .experiments import parse_shard
-    from .experiments.runner import reproduce as run_tables
+    from .experiments.runner import plan, reproduce as run_tables
 
     if threads:
+        import numba
         import torch
 
         torch.set_num_threads(threads)
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # SGM's sweeps and cost
     m = _matrix(config, profile, results, data_root, check=True)
-    summary = run_tables(m, tables, parse_shard(shard), log=lambda s: typer.echo(s, err=True))
+    if dry_run:
+        typer.echo("\n".join(plan(m, tables, parse_shard(shard))))
+        raise typer.Exit(0)
+    from .atomic import require_writable_dir
+
+    require_writable_dir(results, "results folder (--results)")
+    summary = run_tables(m, tables, parse_shard(shard), log=lambda s: typer.echo(s, err=True), progress=True,
+                         jobs=jobs, threads=threads)
     typer.echo(f"{summary.line()}", err=True)
     for rid, msg in summary.failed.items():
         typer.echo(f"failed {rid}: {msg}", err=True)
@@ -350,19 +508,21 @@ def reproduce(
     shard: Optional[str] = typer.Option(None, help="i/n: run only this share of the matrix (SLURM array tasks)"),
     format: str = typer.Option("markdown", "--format", help="markdown | latex"),
     threads: Optional[int] = typer.Option(None, help="torch CPU threads (1 on a machine shared with other jobs)"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="print the plan (every training and run, its inputs and whether they exist) and exit"),
+    jobs: Optional[int] = typer.Option(None, min=1, help="worker processes (default: 2 for a CPU job on 2+ cores, else 1); --threads is per worker"),
 ) -> None:
     """Reproduce the paper's tables: train what they need, run what has no record yet, print them beside the paper."""
     from .experiments.report import render
 
     if format not in ("markdown", "latex"):
         _fail(f"--format must be markdown or latex, got {format!r}")
-    m, summary = _reproduce(table, profile, config, results, data_root, shard, threads)
+    m, summary = _reproduce(table, profile, config, results, data_root, shard, threads, dry_run, jobs)
     from .records import load_records
 
     records = {r["id"]: r for r in load_records(results)}
     typer.echo(render(m, records, format, table))
     if summary.failed:
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_FAILED)  # some runs or trainings failed: the summary names them
 
 
 @app.command("sweep-kc")
@@ -372,50 +532,76 @@ def sweep_kc(
     results: Path = typer.Option(Path("results")),
     data_root: Optional[Path] = typer.Option(None),
     shard: Optional[str] = typer.Option(None, help="i/n share of the sweep"),
+    threads: Optional[int] = typer.Option(None, help="torch CPU threads (1 on a machine shared with other jobs)"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="print the plan (the networks it trains first, every run) and exit"),
+    jobs: Optional[int] = typer.Option(None, min=1, help="worker processes (default: 2 for a CPU job on 2+ cores, else 1)"),
 ) -> None:
-    """The k/c ablation (Table 1): run the grid, print it with the best cell marked, beside the paper."""
+    """The k/c ablation (Table 1): run the grid, print it with the best cell marked, beside the paper.
+
+    The grid evaluates networks trained on the source domain: those not trained yet under --results
+    are trained first (it says so, with their length, before it starts)."""
     from .experiments.report import kc_grid_text, render
     from .records import load_records
 
-    m, summary = _reproduce(["ablation"], profile, config, results, data_root, shard)
+    m, summary = _reproduce(["ablation"], profile, config, results, data_root, shard, threads, dry_run, jobs)
     records = {r["id"]: r for r in load_records(results)}
     tab = m.tables["ablation"]
     for v in tab.variants:
         typer.echo(kc_grid_text(tab, records, v))
     typer.echo(render(m, records, "markdown", ["ablation"]))
     if summary.failed:
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_FAILED)  # some runs or trainings failed: the summary names them
 
 
 @app.command()
 def report(
-    format: str = typer.Option("markdown", "--format", help="markdown | latex"),
+    format: str = typer.Option("markdown", "--format", help="csv | json (one row per run and region) | markdown | latex (the paper's tables)"),
     table: List[str] = typer.Option([], "--table", "-t", help=_TABLE_HELP + " (default: all, plus every record)"),
     profile: Optional[str] = typer.Option(None, help="profile whose tables the records fill (cpu | full)"),
     config: Optional[Path] = typer.Option(None, help="experiments file"),
     results: Path = typer.Option(Path("results"), help="folder of run records"),
     data_root: Optional[Path] = typer.Option(None),
-    plots: Optional[Path] = typer.Option(None, help="folder for the PNG figures (default results/report/<profile>)"),
-    out: Optional[Path] = typer.Option(None, help="also write the tables to this file"),
+    plots: Optional[Path] = typer.Option(None, help="folder for the figures (default results/report/<profile>)"),
+    plot_format: str = typer.Option("png", "--plot-format", help="png | pdf | svg (vector formats for LaTeX)"),
+    out: Optional[Path] = typer.Option(None, help="write the report to this file instead of stdout"),
 ) -> None:
-    """Collate the run records into the paper's tables (paper, ours, difference); save the k/c and density plots."""
+    """Collate the run records into the paper's tables (paper, ours, difference) or a CSV / JSON table; save the figures."""
     from .experiments.plots import save_plots
-    from .experiments.report import generic_table, render
-    from .records import atomic_write_text, load_records
+    from .experiments.report import check_format, report as render_report
+    from .records import atomic_write_text
+    from .results import frame, read
+    from .viz import FIGURE_FORMATS
 
-    if format not in ("markdown", "latex"):
-        _fail(f"--format must be markdown or latex, got {format!r}")
+    check_format(format)
+    check_format(plot_format, FIGURE_FORMATS, "--plot-format")
     m = _matrix(config, profile, results, data_root, check=False)
-    recs = load_records(results)
-    records = {r["id"]: r for r in recs}
-    text = render(m, records, format, table or None)
-    if not table:
-        text += "\n" + generic_table(recs, format)
-    typer.echo(text)
+    recs, damaged = read(results)
+    for path, why in damaged:
+        typer.echo(f"warning: damaged record {path}: {why} (`gstereo reproduce` runs it again)", err=True)
+    df = frame(recs, m)
+    text = render_report(m, df, format, table or None)
     if out:
         atomic_write_text(out, text)
-    for p in save_plots(m, records, plots or results / "report" / m.profile):
+        typer.echo(f"wrote {out}", err=True)
+    else:
+        typer.echo(text, nl=not text.endswith("\n"))
+    for p in save_plots(m, df, plots or results / "report" / m.profile, plot_format):
         typer.echo(f"wrote {p}", err=True)
+
+
+@app.command()
+def schema(
+    out: Optional[Path] = typer.Option(None, help="write the JSON Schema to this file instead of stdout"),
+) -> None:
+    """Print the JSON Schema of experiments.yaml (editors complete and check the file with it)."""
+    import json
+
+    from .experiments.schema import json_schema, write_json_schema
+
+    if out:
+        typer.echo(f"wrote {write_json_schema(out)}", err=True)
+    else:
+        typer.echo(json.dumps(json_schema(), indent=1, sort_keys=True))
 
 
 if __name__ == "__main__":  # pragma: no cover

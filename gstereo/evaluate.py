@@ -9,11 +9,13 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import numbers
 import platform
 import resource
 import subprocess
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -25,6 +27,7 @@ from . import __version__
 from . import hints as H
 from . import metrics as M
 from .datasets import StereoSample, create_dataset
+from .atomic import require_writable_dir
 from .errors import GStereoError
 from .pipelines import create_pipeline
 from .records import write_record
@@ -62,6 +65,11 @@ class RunConfig:
     ``None`` picks the dataset's paper default. ``density`` ``None`` = the protocol's default.
     ``k``, ``c`` in full-resolution pixels. ``noise`` (px std) and ``outliers`` (fraction)
     perturb the hints. ``max_disp`` ``None`` = the dataset's. ``limit``: first N pairs only.
+    ``guidance``: how hints guide (``modulation``: the paper's, on the cost volume; ``vpp``: virtual
+    pattern projection into the images, :mod:`gstereo.vpp`, with ``vpp`` its options).
+    ``weights_id``: what determines the weights (``weights``, or ``model_kwargs["weights"]`` of a
+    fusion baseline) when a known training made them (the experiment runner's ``train:<training
+    id>``): the run id then hashes it instead of where the file sits.
     """
 
     dataset: str = "synthetic"
@@ -71,8 +79,11 @@ class RunConfig:
     dataset_kwargs: Dict[str, Any] = field(default_factory=dict)
     model: str = "sgm"
     weights: Optional[str] = None
+    weights_id: Optional[str] = None
     model_kwargs: Dict[str, Any] = field(default_factory=dict)
     guide: str = "none"
+    guidance: str = "modulation"
+    vpp: Dict[str, Any] = field(default_factory=dict)
     k: float = 10.0
     c: float = 1.0
     hints: Optional[str] = None
@@ -92,6 +103,15 @@ class RunConfig:
         cfg = dataclasses.replace(self)
         if cfg.guide not in ("none", "test"):
             raise GStereoError(f"guide must be 'none' or 'test', got {cfg.guide!r}")
+        from . import vpp
+
+        vpp.check_guidance(cfg.guidance)
+        if cfg.guidance == "vpp":
+            cfg.vpp = vpp.VPPParams.from_dict(cfg.vpp).to_dict()
+        elif cfg.vpp:
+            raise GStereoError(f"VPP options {sorted(cfg.vpp)} given with --guidance modulation")
+        if cfg.guide == "none":  # nothing guides: one baseline run whatever the guidance family
+            cfg.guidance, cfg.vpp = "modulation", {}
         cfg.hints = cfg.hints or default_hint_protocol(cfg.dataset)
         if cfg.hints not in HINT_PROTOCOLS:
             raise GStereoError(f"unknown hint protocol {cfg.hints!r}; known: {', '.join(HINT_PROTOCOLS)}")
@@ -99,10 +119,7 @@ class RunConfig:
             cfg.density = _DEFAULT_DENSITY[cfg.hints]
         if cfg.density is not None and not (0.0 <= cfg.density <= 1.0):
             raise GStereoError(f"--density must be in [0, 1], got {cfg.density}")
-        if not cfg.c > 0 or not np.isfinite(cfg.c) or not np.isfinite(cfg.k):
-            raise GStereoError(f"k must be finite and c > 0, got k={cfg.k}, c={cfg.c}")
-        if cfg.max_disp is not None and cfg.max_disp < 1:
-            raise GStereoError(f"--max-disp must be >= 1, got {cfg.max_disp}")
+        _check_numbers(cfg)
         cfg.thresholds = [float(t) for t in (cfg.thresholds or default_thresholds(cfg.dataset))]
         if cfg.data_root is not None:
             cfg.data_root = str(Path(cfg.data_root).expanduser().resolve())
@@ -114,17 +131,48 @@ class RunConfig:
         return dataclasses.asdict(self)
 
 
+def _check_numbers(cfg: RunConfig) -> None:
+    """Refuse meaningless numbers: k, c > 0 (the paper's k >= 1), --limit / --max-disp >= 1,
+    thresholds > 0, noise >= 0, outliers in [0, 1]."""
+    def bad(what: str, rule: str, got: Any) -> GStereoError:
+        return GStereoError(f"{what} must be {rule}, got {got}")
+
+    def positive(x: Any) -> bool:
+        return isinstance(x, numbers.Real) and not isinstance(x, bool) and bool(np.isfinite(x)) and x > 0
+
+    if not positive(cfg.k):
+        raise bad("--k (the modulation's peak gain)", "a finite number > 0 (the paper uses k >= 1)", cfg.k)
+    if not positive(cfg.c):
+        raise bad("--c (the modulation's width, px)", "a finite number > 0", cfg.c)
+    for name, v in (("--max-disp", cfg.max_disp), ("--limit", cfg.limit)):
+        if v is not None and not (isinstance(v, numbers.Integral) and v >= 1):
+            raise bad(name, "an integer >= 1", v)
+    if cfg.thresholds is not None and not all(positive(t) for t in cfg.thresholds):
+        raise bad("--thresholds", "numbers > 0 (bad-N counts errors above N px)", list(cfg.thresholds))
+    if not (isinstance(cfg.noise, numbers.Real) and cfg.noise >= 0 and np.isfinite(cfg.noise)):
+        raise bad("--noise (hint noise, px std)", ">= 0", cfg.noise)
+    if not (isinstance(cfg.outliers, numbers.Real) and 0 <= cfg.outliers <= 1):
+        raise bad("--outliers (fraction of hints)", "in [0, 1]", cfg.outliers)
+
+
 def run_id(cfg: RunConfig) -> str:
     """Stable 12-hex id of the resolved config.
 
     ``device`` and ``data_root`` are left out (the same run on any device, from any copy of the
-    data), and ``weights`` is hashed relative to the working directory when it lies below it, so
-    shards on machines with the same project layout agree on ids.
+    data); with a ``weights_id`` the weights path is left out too (the same experiment in two results
+    folders has one id), else ``weights`` is hashed relative to the working directory when it lies
+    below it, so shards on machines with the same project layout agree on ids.
     """
     d = cfg.resolved().to_dict()
     d.pop("device")
     d.pop("data_root")
-    if d["weights"] is not None:
+    if d["guidance"] == "modulation":  # the paper's guidance: ids from before VPP existed stay valid
+        d.pop("guidance")
+        d.pop("vpp")
+    if d["weights_id"] is not None:  # also the weights a fusion baseline passes to the network it wraps
+        d["weights"] = None
+        d["model_kwargs"] = {k: v for k, v in d["model_kwargs"].items() if k != "weights"}
+    elif d["weights"] is not None:
         w = Path(d["weights"])
         try:
             d["weights"] = str(w.relative_to(Path.cwd().resolve()))
@@ -134,9 +182,10 @@ def run_id(cfg: RunConfig) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
-def make_hints(sample: StereoSample, cfg: RunConfig, index: int) -> Tuple[np.ndarray, np.ndarray]:
-    """Hints of one sample under the config's protocol (seeded by ``cfg.seed`` and ``index``)."""
-    seed = cfg.seed * 100003 + index
+def make_hints(sample: StereoSample, cfg: RunConfig) -> Tuple[np.ndarray, np.ndarray]:
+    """Hints of one sample under the config's protocol, seeded by ``cfg.seed``, the dataset and the
+    pair's name (:func:`gstereo.hints.pair_seed`: the same hints in any subset, shard or order)."""
+    seed = H.pair_seed(cfg.seed, cfg.dataset, sample.name)
     if cfg.hints == "lidar" or cfg.hints == "lidar-sim":
         from . import lidar
 
@@ -146,6 +195,8 @@ def make_hints(sample: StereoSample, cfg: RunConfig, index: int) -> Tuple[np.nda
         g, m = lidar.hints_for_sample(sample, cfg.hints, seed=seed, **opts)
     elif cfg.hints == "file":
         g, m = read_hint_file(cfg.hint_kwargs.get("dir"), sample.name)
+        H.check_hints(g, m, sample.disp.shape)
+        g, m = _drop_out_of_range(g, m, _max_disp(sample, cfg, None), sample.name)
     elif cfg.hints == "kitti":
         g, m = H.sample_from_gt(sample.disp, sample.valid, cfg.density, seed, of="image")
     else:
@@ -153,6 +204,19 @@ def make_hints(sample: StereoSample, cfg: RunConfig, index: int) -> Tuple[np.nda
     if cfg.noise or cfg.outliers:
         g, m = H.perturb(g, m, cfg.noise, cfg.outliers, _max_disp(sample, cfg, None), seed)
     H.check_hints(g, m, sample.disp.shape)
+    return g, m
+
+
+def _drop_out_of_range(g: np.ndarray, m: np.ndarray, max_disp: int, name: str) -> Tuple[np.ndarray, np.ndarray]:
+    """User hints at or above the search range ``max_disp`` (px) guide nothing but the volume's
+    edge: drop them, with a warning that counts them."""
+    out = m & (g >= max_disp)
+    n = int(out.sum())
+    if n:
+        warnings.warn(f"{name}: {n} of {int(m.sum())} hints are >= the disparity range {max_disp} px "
+                      f"(max {float(g[out].max()):.4g}); they were dropped")
+        m = m & ~out
+        g = np.where(m, g, 0).astype(np.float32)
     return g, m
 
 
@@ -193,6 +257,20 @@ def _code_version() -> str:
 def _peak_rss_mb() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return r / (1024.0 * 1024.0) if sys.platform == "darwin" else r / 1024.0
+
+
+def check_pair_memory(cfg: RunConfig, pipeline: Any, sample: StereoSample, max_disp: int, batch: int = 1) -> None:
+    """Stop before a pair whose cost volume would not fit in free memory (:mod:`gstereo.memory`)."""
+    from .memory import bytes_per_voxel, check_memory
+
+    net = getattr(pipeline, "cfg", None) if hasattr(pipeline, "model") else None  # a network pipeline's cfg
+    net = net if isinstance(net, dict) else None
+    per_voxel = bytes_per_voxel(cfg.model, cfg.model_kwargs, net)
+    disps = int(net.get("maxdisp", max_disp)) if net else max_disp
+    how = ("lower --model-opt maxdisp or --batch-size, or use smaller images" if net else
+           "lower --max-disp, or use smaller images (a lower-resolution split, e.g. Middlebury trainingQ)")
+    H, W = sample.disp.shape
+    check_memory(f"{cfg.model} ({sample.name})", H, W, disps, per_voxel and per_voxel * batch, cfg.device, how)
 
 
 def build_dataset(cfg: RunConfig):
@@ -246,8 +324,12 @@ def run_split(
     """
     cfg = cfg.resolved()
     rid = run_id(cfg)
+    if results_dir is not None:
+        require_writable_dir(results_dir, "results folder (--results)")
     dataset = build_dataset(cfg)
     pipeline = build_pipeline(cfg)
+    if str(pipeline.describe().get("init", "")).startswith("random"):
+        warnings.warn(f"no --weights: {cfg.model} is randomly initialised, its disparities mean nothing")
     n = len(dataset) if cfg.limit is None else min(cfg.limit, len(dataset))
     thresholds = cfg.thresholds
     per_image: List[Dict[str, Any]] = []
@@ -259,6 +341,16 @@ def run_split(
     def predict(chunk: List[Tuple[StereoSample, np.ndarray, np.ndarray, int]]) -> List[np.ndarray]:
         """Predictions of a chunk of (sample, hints, mask, max_disp): batched where the pipeline can."""
         guided = [(g, m) if cfg.guide == "test" and m.any() else (None, None) for _, g, m, _ in chunk]
+        if cfg.guidance == "vpp":
+            from . import vpp
+
+            params = vpp.VPPParams.from_dict(cfg.vpp)
+            return [
+                pipeline.predict_vpp(s.left, s.right, *vpp.paint(s.left, s.right, g, gm, params,
+                                                                 [H.pair_seed(cfg.seed, cfg.dataset, s.name), 1]), md)
+                if g is not None else pipeline.predict(s.left, s.right, None, None, cfg.k, cfg.c, md)
+                for (s, _, _, md), (g, gm) in zip(chunk, guided)
+            ]
         if len(chunk) > 1 and hasattr(pipeline, "predict_batch"):
             pairs = [(s.left, s.right, g, m) for (s, *_), (g, m) in zip(chunk, guided)]
             return pipeline.predict_batch(pairs, cfg.k, cfg.c)
@@ -272,8 +364,10 @@ def run_split(
             chunk = []
             for i in range(start, min(n, start + batch)):
                 sample = dataset[i]
+                md = _max_disp(sample, cfg, dataset)
+                check_pair_memory(cfg, pipeline, sample, md, batch)
                 pipeline.prepare(sample)
-                chunk.append((sample, *make_hints(sample, cfg, i), _max_disp(sample, cfg, dataset)))
+                chunk.append((sample, *make_hints(sample, cfg), md))
             t0 = time.perf_counter()
             preds = predict(chunk)
             dt = (time.perf_counter() - t0) / len(chunk)
@@ -315,7 +409,7 @@ def run_split(
     record = {
         "id": rid,
         "config": cfg.to_dict(),
-        "pipeline": pipeline.describe(),
+        "pipeline": dict(pipeline.describe(), **({"vpp_inputs": pipeline.vpp_inputs} if cfg.guidance == "vpp" else {})),
         "dataset": {"name": cfg.dataset, "pairs": n, "skipped": int(getattr(dataset, "skipped", 0))},
         "metrics": regions.get("all", {}),
         "regions": regions,

@@ -18,7 +18,8 @@ import torch
 import torch.nn.functional as F
 
 Kind = Literal["similarity", "dissimilarity"]
-ResampleMode = Literal["average", "nearest"]
+ResampleMode = Literal["nearest", "average"]
+RESAMPLE_MODES = ("nearest", "average")  # nearest: the paper's (official demo); average: gstereo's
 
 # exp(-x) for x > 80 is below 2e-35: clamping keeps the Gaussian out of float32 denormals
 # (which slow CPU kernels by 5-20%) at a cost far below float32 resolution near 1.
@@ -122,11 +123,22 @@ def modulate(
     return volume.mul_(w) if inplace else volume * w
 
 
+def _cells(x: torch.Tensor, stride: int, fill: float) -> torch.Tensor:
+    """(B, 1, H, W) -> (B, 1, ceil(H/s), ceil(W/s), s*s): each s x s cell, row-major, ``fill`` beyond H, W."""
+    B, _, H, W = x.shape
+    ph, pw = (-H) % stride, (-W) % stride
+    x = F.pad(x, (0, pw, 0, ph), value=fill)
+    Hs, Ws = (H + ph) // stride, (W + pw) // stride
+    x = x.view(B, 1, Hs, stride, Ws, stride).permute(0, 1, 2, 4, 3, 5)
+    return x.reshape(B, 1, Hs, Ws, stride * stride)
+
+
 def resample_hints(
     hints: torch.Tensor,
     valid: torch.Tensor,
     stride: int,
-    mode: ResampleMode = "average",
+    mode: ResampleMode = "nearest",
+    spread: float = 1.0,
 ) -> Tuple[torch.Tensor, torch.Tensor]:
     """Bring full-resolution hints to a volume computed at 1/``stride`` resolution.
 
@@ -138,22 +150,28 @@ def resample_hints(
         valid: (B, 1, H, W) validity (bool or {0, 1}).
         stride: integer downsampling factor s >= 1; H and W need not be multiples of s
             (the last partial cell counts only its own pixels).
-        mode: ``"average"`` (default): the valid-weighted mean of the hints in each s x s cell,
-            so every hint contributes; ``"nearest"``: the hint at pixel (s*i, s*j) only, as the
-            official demo (mattpoggi/guided-stereo) does; it drops about (s^2-1)/s^2 of them.
+        mode: ``"nearest"`` (default, the paper's: the official demo mattpoggi/guided-stereo
+            samples pixel (s*i, s*j) only, which drops about (s^2-1)/s^2 of sparse hints);
+            ``"average"`` (gstereo's): the valid-weighted mean of the hints of each s x s cell, except
+            in a cell whose hints spread (max - min) more than ``spread`` px at 1/s (a depth edge),
+            which takes the valid hint nearest to (s*i, s*j) (row-major on ties) instead of a
+            disparity that lies on neither side (``benchmarks/bench_resampling.py`` measured it).
+        spread: the edge test of ``"average"``, pixels at 1/``stride`` resolution.
 
     Returns:
         (hints_s, valid_s), each (B, 1, ceil(H/s), ceil(W/s)); ``valid_s`` is float {0, 1}.
 
     >>> g = torch.zeros(1, 1, 4, 4); v = torch.zeros_like(g); g[0, 0, 1, 1] = 8.0; v[0, 0, 1, 1] = 1
-    >>> resample_hints(g, v, 2)[0][0, 0].tolist()
+    >>> resample_hints(g, v, 2, "average")[0][0, 0].tolist()
     [[4.0, 0.0], [0.0, 0.0]]
-    >>> resample_hints(g, v, 2, "nearest")[1].sum().item()
+    >>> resample_hints(g, v, 2)[1].sum().item()
     0.0
     """
     _check_hints(hints, valid)
     if stride < 1 or int(stride) != stride:
         raise ValueError(f"stride must be a positive integer, got {stride}")
+    if mode not in RESAMPLE_MODES:
+        raise ValueError(f"mode must be one of {', '.join(RESAMPLE_MODES)}, got {mode!r}")
     stride = int(stride)
     v = valid.to(hints.dtype if hints.is_floating_point() else torch.float32)
     g = hints.to(v.dtype) * v  # zero out garbage under invalid pixels
@@ -161,13 +179,21 @@ def resample_hints(
         return g, v
     if mode == "nearest":
         return g[..., ::stride, ::stride] / stride, v[..., ::stride, ::stride].clone()
-    if mode != "average":
-        raise ValueError(f"mode must be 'average' or 'nearest', got {mode!r}")
     num = F.avg_pool2d(g, stride, stride, ceil_mode=True, count_include_pad=False)
     den = F.avg_pool2d(v, stride, stride, ceil_mode=True, count_include_pad=False)
     has = den > 0
-    out = torch.where(has, num / den.clamp_min(1e-12), torch.zeros_like(num)) / stride
-    return out, has.to(v.dtype)
+    mean = torch.where(has, num / den.clamp_min(1e-12), torch.zeros_like(num))
+    inf = torch.full_like(g, float("inf"))
+    big = F.max_pool2d(torch.where(v > 0, g, -inf), stride, stride, ceil_mode=True)
+    small = -F.max_pool2d(torch.where(v > 0, -g, -inf), stride, stride, ceil_mode=True)
+    mixed = has & (big - small > spread * stride)
+    if mixed.any():
+        dy, dx = torch.meshgrid(torch.arange(stride), torch.arange(stride), indexing="ij")
+        key = ((dy**2 + dx**2) * stride * stride + dy * stride + dx).flatten().to(v)  # distance, then order
+        key = torch.where(_cells(v, stride, 0.0) > 0, key, torch.full_like(key, float("inf")))
+        pick = _cells(g, stride, 0.0).gather(-1, key.argmin(-1, keepdim=True))[..., 0]
+        mean = torch.where(mixed, pick, mean)
+    return mean / stride, has.to(v.dtype)
 
 
 def guide(
@@ -179,7 +205,7 @@ def guide(
     k: float = 10.0,
     c: float = 1.0,
     kind: Kind = "similarity",
-    mode: ResampleMode = "average",
+    mode: ResampleMode = "nearest",
     inplace: bool = False,
 ) -> torch.Tensor:
     """Modulate a volume at 1/``stride`` resolution with full-resolution hints.

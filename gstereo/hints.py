@@ -6,6 +6,7 @@ All functions are numpy, seeded and pure. Hints are full-resolution disparities 
 
 from __future__ import annotations
 
+import hashlib
 from typing import Optional, Tuple
 
 import numpy as np
@@ -13,6 +14,16 @@ import numpy as np
 from .errors import GStereoError
 
 Hints = Tuple[np.ndarray, np.ndarray]  # (hints float32 HxW, mask bool HxW)
+
+
+def pair_seed(seed: int, dataset: str, name: str) -> int:
+    """Seed of one pair's hints: a stable hash of ``f"{seed}:{dataset}:{name}"`` (64-bit int).
+
+    It depends on the pair's name, not on its position, so a pair draws the same hints in the full
+    split, in ``--scenes`` subsets, shards and any order, on every machine and Python version.
+    """
+    digest = hashlib.blake2b(f"{int(seed)}:{dataset}:{name}".encode(), digest_size=8).digest()
+    return int.from_bytes(digest, "little")
 
 
 def sample_from_gt(

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Union
+from typing import Any, Dict, Iterator, List, Optional, Tuple, Union
 
 from .atomic import atomic_write_text
 from .errors import GStereoError
 
 PathLike = Union[str, Path]
+_RUN_ID = re.compile(r"[0-9a-f]{12}")  # gstereo.evaluate.run_id
 
 
 def write_record(path: PathLike, record: Dict[str, Any]) -> Path:
@@ -25,8 +27,12 @@ def read_record(path: PathLike) -> Dict[str, Any]:
         raise GStereoError(f"cannot read run record {path}: {e}") from None
 
 
-def iter_records(results_dir: PathLike) -> Iterator[Dict[str, Any]]:
-    """Every run record (``*.json`` with an ``id`` and ``metrics``) under ``results_dir``, sorted by path."""
+def iter_records(results_dir: PathLike, damaged: Optional[List[Tuple[str, str]]] = None) -> Iterator[Dict[str, Any]]:
+    """Every run record (``*.json`` with an ``id`` and ``metrics``) under ``results_dir``, sorted by path.
+
+    ``damaged``, when given, receives ``(path, why)`` for every ``*.json`` that does not parse
+    (a truncated record) and every ``<run id>.json`` that is not a whole record.
+    """
     root = Path(results_dir)
     if not root.is_dir():
         return
@@ -35,15 +41,19 @@ def iter_records(results_dir: PathLike) -> Iterator[Dict[str, Any]]:
             continue
         try:
             rec = read_record(p)
-        except GStereoError:
-            continue  # unreadable foreign file: the report lists only records
+        except GStereoError as e:
+            if damaged is not None:
+                damaged.append((str(p), str(e).split(f"{p}: ", 1)[-1]))
+            continue
         if isinstance(rec, dict) and "id" in rec and "metrics" in rec:
             rec.setdefault("_path", str(p))
             yield rec
+        elif damaged is not None and _RUN_ID.fullmatch(p.stem):
+            damaged.append((str(p), "not a whole run record (no id or metrics)"))
 
 
-def load_records(results_dir: PathLike) -> List[Dict[str, Any]]:
-    return list(iter_records(results_dir))
+def load_records(results_dir: PathLike, damaged: Optional[List[Tuple[str, str]]] = None) -> List[Dict[str, Any]]:
+    return list(iter_records(results_dir, damaged))
 
 
 def _nan_to_none(obj: Any) -> Any:

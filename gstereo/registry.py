@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import difflib
 import fnmatch
-from typing import Any, Callable, Dict, List
+import inspect
+import numbers
+from typing import Any, Callable, Dict, List, Mapping
 
 from .errors import GStereoError
 
@@ -50,8 +52,73 @@ class Registry:
         return self._entries[name]
 
     def create(self, name: str, **kwargs: Any) -> Any:
-        """Build ``name``; keyword arguments that are ``None`` are dropped (defaults win)."""
-        return self.get(name)(**{k: v for k, v in kwargs.items() if v is not None})
+        """Build ``name``; keyword arguments that are ``None`` are dropped (defaults win).
+
+        Unknown keywords (when the constructor has no ``**kwargs``) and values whose type differs
+        from the default's are a :class:`GStereoError` naming the option (see :func:`check_options`).
+        """
+        fn = self.get(name)
+        kw = {k: v for k, v in kwargs.items() if v is not None}
+        params = inspect.signature(fn).parameters.values()
+        named = {p.name: (None if p.default is p.empty else p.default) for p in params
+                 if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        open_ended = any(p.kind == p.VAR_KEYWORD for p in params)
+        check_options(kw, named, f"{self.kind} {name!r}", open_ended)
+        return fn(**kw)
 
     def describe(self, name: str) -> str:
         return self._doc.get(name, "")
+
+
+def _kind(default: Any) -> str:
+    if isinstance(default, bool):
+        return "true or false"
+    if isinstance(default, numbers.Integral):
+        return "an integer"
+    if isinstance(default, numbers.Real):
+        return "a number"
+    if isinstance(default, str):
+        return "a string"
+    if isinstance(default, (list, tuple)):
+        return "a list"
+    if isinstance(default, Mapping):
+        return "a mapping"
+    return ""
+
+
+def _fits(value: Any, default: Any) -> bool:
+    kind = _kind(default)
+    if kind == "true or false":
+        return isinstance(value, bool)
+    if kind == "an integer":
+        return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+    if kind == "a number":
+        return isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if kind == "a string":
+        return isinstance(value, str)
+    if kind == "a list":
+        return isinstance(value, (list, tuple))
+    if kind == "a mapping":
+        return isinstance(value, Mapping)
+    return True  # no default to compare with (None or an object): the constructor checks
+
+
+def check_options(options: Mapping[str, Any], defaults: Mapping[str, Any], what: str, open_ended: bool = False,
+                  numbers_only: bool = False) -> None:
+    """Refuse option names ``what`` does not take (with "did you mean") and values of another type
+    than the default's (``P2=abc`` where P2 is a number), so a typo never reaches the code as a
+    TypeError. ``open_ended``: names beyond ``defaults`` are passed on (a ``**kwargs`` constructor).
+    ``numbers_only``: check only options whose default is a number (others may take several types)."""
+    for key, value in options.items():
+        if key not in defaults:
+            if open_ended:
+                continue
+            close = difflib.get_close_matches(key, list(defaults), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise GStereoError(f"unknown option {key!r} for {what}{hint}; known: {', '.join(sorted(defaults)) or 'none'}")
+        if numbers_only and _kind(defaults[key]) not in ("an integer", "a number"):
+            continue
+        if value is not None and not _fits(value, defaults[key]):
+            raise GStereoError(
+                f"option {key}={value!r} for {what} must be {_kind(defaults[key])} (default {defaults[key]!r})"
+            )

@@ -102,30 +102,25 @@ def run_sweep(
             "config": resolved.to_dict(), "baseline": baseline, "rows": rows}
 
 
-def plot_sweep(sweep: Dict[str, Any], out: Path) -> Path:
-    """Write the sweep's PNG: two panels (``metric`` in %, avg in px) vs the swept value, with
-    All and NoG of the guided runs and of the unguided baseline (flat lines)."""
-    import numpy as np
-
+def plot_sweep(sweep: Dict[str, Any], out: Path, fmt: Optional[str] = None) -> Path:
+    """Write the sweep's figure (png | pdf | svg, default the suffix of ``out``): two panels
+    (``metric`` in %, avg in px) vs the swept value, with All and NoG of the guided runs and of
+    the unguided baseline (dashed)."""
     from . import viz
 
     metric, cfg = sweep["metric"], sweep["config"]
     xs = [float(r["value"]) for r in sweep["rows"]]
     nan = lambda v: float("nan") if v is None else float(v)  # noqa: E731
-    panels = []
-    for key, unit in ((metric, "%"), ("avg", "px")):
+    fig, axes = viz.new_figure(1, 2, size=(11.0, 4.2))
+    for ax, (key, unit) in zip(axes[0], ((metric, "%"), ("avg", "px"))):
         series: Dict[str, List[float]] = {}
         for region, label in (("all", "All"), ("nog", "NoG")):
             series[f"{label} guided"] = [nan(r[f"{region}_{key}"]) for r in sweep["rows"]]
             series[f"{label} no guide"] = [nan(sweep["baseline"][f"{region}_{key}"])] * len(xs)
-        panels.append(viz.line_plot(
-            xs, series, xlabel=f"{sweep['xlabel']} [hints: {cfg['hints']}]", ylabel=f"{key} ({unit})",
-            title=f"{cfg['model']}-gd, {cfg['dataset']}: {key} vs {sweep['param']}",
-            logx=sweep["kind"] == "density" and min(xs) > 0,
-        ))
-    out = Path(out)
-    viz.save_png(out, np.hstack(panels))
-    return out
+        viz.line_plot(ax, xs, series, xlabel=f"{sweep['xlabel']} [hints: {cfg['hints']}]", ylabel=f"{key} ({unit})",
+                      title=f"{cfg['model']}-gd, {cfg['dataset']}: {key} vs {sweep['param']}",
+                      logx=sweep["kind"] == "density" and min(xs) > 0, flat=[s for s in series if "no guide" in s])
+    return viz.save_figure(fig, out, fmt)
 
 
 def save_sweep(sweep: Dict[str, Any], path: Path) -> Path:

@@ -42,7 +42,23 @@ def test_hints_same_for_baseline_and_guided():
     """NoG compares like with like: the baseline's record uses the guided run's hint pixels."""
     ds = create_dataset("synthetic", **SMALL)
     cfg = RunConfig(dataset="synthetic", dataset_kwargs=SMALL).resolved()
-    g1, m1 = make_hints(ds[0], cfg, 0)
-    g2, m2 = make_hints(ds[0], RunConfig(dataset="synthetic", dataset_kwargs=SMALL, guide="test").resolved(), 0)
+    g1, m1 = make_hints(ds[0], cfg)
+    g2, m2 = make_hints(ds[0], RunConfig(dataset="synthetic", dataset_kwargs=SMALL, guide="test").resolved())
     assert np.array_equal(m1, m2) and np.array_equal(g1, g2)
-    assert not np.array_equal(m1, make_hints(ds[1], cfg, 1)[1])
+    assert not np.array_equal(m1, make_hints(ds[1], cfg)[1])
+
+
+def test_hints_depend_on_the_pair_not_its_position(shared_data):
+    """`--scenes 000001_10` draws the hints that frame gets in the full split (issue 8 part 6)."""
+    from gstereo.evaluate import build_dataset
+    from tests.conftest import need
+
+    root = str(need(shared_data, "kitti2015"))
+    full = build_dataset(RunConfig(dataset="kitti15", data_root=root).resolved())
+    sub = build_dataset(RunConfig(dataset="kitti15", data_root=root, scenes=["000001_10"]).resolved())
+    assert full.names()[1] == sub.names()[0] == "000001_10"
+    for protocol in ("kitti", "gt", "lidar-sim"):
+        cfg = RunConfig(dataset="kitti15", data_root=root, hints=protocol, noise=0.5).resolved()
+        g_full, m_full = make_hints(full[1], cfg)
+        g_sub, m_sub = make_hints(sub[0], cfg)
+        assert m_full.any() and np.array_equal(m_full, m_sub) and np.array_equal(g_full, g_sub), protocol

@@ -4,6 +4,7 @@ import doctest
 
 import pytest
 import torch
+import torch.nn.functional as F
 
 from gstereo import guidance as G
 
@@ -113,12 +114,12 @@ class TestResampleHints:
         hints = torch.zeros(1, 1, 8, 8)
         valid = torch.zeros_like(hints)
         hints[0, 0, 1, 1], valid[0, 0, 1, 1] = 8.0, 1
-        hints[0, 0, 2, 3], valid[0, 0, 2, 3] = 16.0, 1  # same 4x4 cell
+        hints[0, 0, 2, 3], valid[0, 0, 2, 3] = 11.0, 1  # same 4x4 cell, 0.75 px apart at 1/4
         hints[0, 0, 5, 6], valid[0, 0, 5, 6] = 40.0, 1
-        g, v = G.resample_hints(hints, valid, 4)
+        g, v = G.resample_hints(hints, valid, 4, "average")
         assert g.shape == (1, 1, 2, 2)
         assert torch.equal(v[0, 0], torch.tensor([[1.0, 0.0], [0.0, 1.0]]))
-        assert g[0, 0, 0, 0].item() == pytest.approx(3.0)  # mean(8, 16) / 4
+        assert g[0, 0, 0, 0].item() == pytest.approx(9.5 / 4)  # mean(8, 11) / 4
         assert g[0, 0, 1, 1].item() == pytest.approx(10.0)
 
     def test_feature_nearest_is_official_demo(self):
@@ -130,10 +131,45 @@ class TestResampleHints:
         assert v.sum().item() == 1 and v[0, 0, 1, 1] == 1
         assert g[0, 0, 1, 1].item() == pytest.approx(36.0 / 4)
 
-    def test_feature_partial_cells(self):
+    def test_feature_nearest_is_the_default_and_the_demos_interpolate(self):
+        """The official demo: F.upsample(hints, [H/4, W/4], mode='nearest') * valid / 4."""
+        torch.manual_seed(0)
+        hints = torch.rand(2, 1, 16, 24) * 50
+        valid = (torch.rand_like(hints) < 0.3).float()
+        g, v = G.resample_hints(hints, valid, 4)
+        demo_v = F.interpolate(valid, size=(4, 6), mode="nearest")
+        demo_g = F.interpolate(hints, size=(4, 6), mode="nearest") * demo_v / 4.0
+        assert torch.equal(v, demo_v) and torch.allclose(g, demo_g)
+
+    def test_feature_average_does_not_mix_a_depth_edge(self):
+        hints = torch.zeros(1, 1, 4, 8)
+        valid = torch.zeros_like(hints)
+        for (y, x), d in {(0, 2): 40.0, (3, 0): 8.0, (3, 3): 8.0,  # cell 0: 40 vs 8 px: a depth edge
+                          (1, 5): 20.0, (2, 6): 22.0}.items():  # cell 1: 2 px apart = 0.5 px at 1/4
+            hints[0, 0, y, x], valid[0, 0, y, x] = d, 1
+        g, v = G.resample_hints(hints, valid, 4, "average")
+        assert v.flatten().tolist() == [1.0, 1.0]
+        assert g[0, 0, 0, 0].item() == 10.0  # hint nearest to (0, 0): (0, 2) at distance 2, not mean 18.7 / 4
+        assert g[0, 0, 0, 1].item() == pytest.approx(21.0 / 4)  # agreeing hints still average
+        g, _ = G.resample_hints(hints, valid, 4, "average", spread=10.0)
+        assert g[0, 0, 0, 0].item() == pytest.approx(56.0 / 3 / 4)  # edge test off: the plain mean
+        hints[0, 0, 0, 2] = 12.0  # spread 4 px = exactly 1 px at 1/4: not an edge
+        assert G.resample_hints(hints, valid, 4, "average")[0][0, 0, 0, 0].item() == pytest.approx(28.0 / 3 / 4)
+
+    def test_feature_average_edge_ties_break_row_major(self):
+        hints = torch.zeros(1, 1, 4, 4)
+        valid = torch.zeros_like(hints)
+        hints[0, 0, 0, 1], hints[0, 0, 1, 0] = 40.0, 8.0  # both at distance 1 from (0, 0)
+        valid[0, 0, 0, 1] = valid[0, 0, 1, 0] = 1
+        assert G.resample_hints(hints, valid, 4, "average")[0].item() == 10.0
+
+    @pytest.mark.parametrize("mode", G.RESAMPLE_MODES)
+    def test_feature_partial_cells(self, mode):
         hints = torch.full((1, 1, 5, 7), 4.0)
-        g, v = G.resample_hints(hints, torch.ones_like(hints), 4)
+        g, v = G.resample_hints(hints, torch.ones_like(hints), 4, mode)
         assert g.shape == (1, 1, 2, 2) and torch.allclose(g, torch.ones_like(g))
+        hints[0, 0, 4, 4] = 40.0  # the partial corner cell (pixels (4, 4..6)) starts at (4, 4)
+        assert G.resample_hints(hints, torch.ones_like(hints), 4, mode)[0][0, 0, 1, 1].item() == 10.0
 
     def test_feature_guide_divides_c(self):
         hints = torch.zeros(1, 1, 8, 8)
@@ -149,7 +185,7 @@ class TestResampleHints:
         hints = torch.zeros(1, 1, 4, 4)
         with pytest.raises(ValueError, match="stride"):
             G.resample_hints(hints, hints, 0)
-        with pytest.raises(ValueError, match="mode"):
+        with pytest.raises(ValueError, match="mode must be one of nearest, average, got 'bilinear'"):
             G.resample_hints(hints, hints, 2, "bilinear")
         with pytest.raises(ValueError, match="smaller than the volume"):
             G.guide(torch.zeros(1, 4, 3, 3), hints, hints, stride=2)

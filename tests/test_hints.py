@@ -31,6 +31,14 @@ def test_seeded_and_distinct():
     assert np.array_equal(a, b) and not np.array_equal(a, c)
 
 
+def test_pair_seed_is_a_stable_hash_of_seed_dataset_and_name():
+    s = H.pair_seed(0, "kitti15", "000001_10")
+    assert s == H.pair_seed(0, "kitti15", "000001_10") == 0xaabb91c5e9e03e5b  # same on every machine and run
+    others = {H.pair_seed(1, "kitti15", "000001_10"), H.pair_seed(0, "kitti12", "000001_10"),
+              H.pair_seed(0, "kitti15", "000000_10")}
+    assert s not in others and len(others) == 3 and all(0 <= x < 2**64 for x in others | {s})
+
+
 def test_kitti_protocol_15_percent_then_gt_only():
     disp, valid = _gt(h=300, w=400, frac=0.3)
     _, m = H.kitti_protocol(disp, valid, seed=0)

@@ -24,7 +24,9 @@ def _bad(pred, gt, valid, tau):
 
 def _random_dot_pair(h=64, w=128, seed=0):
     """Left image built from a textured right image through a known disparity map:
-    background 8 px, a raised square 16 px; ``left(x) = right(x - d(x))``."""
+    background 8 px, a raised square 16 px; ``left(x) = right(x - d(x))``, except the background
+    the square hides from the right camera (left x 42..49 in its rows), which gets its own texture
+    (copying the square's texture there would give right pixels 34..41 two perfect matches)."""
     rng = np.random.default_rng(seed)
     right = cv2.GaussianBlur(rng.integers(0, 256, (h, w)).astype(np.float32), (3, 3), 0.8)
     disp = np.full((h, w), 8.0, np.float32)
@@ -33,6 +35,7 @@ def _random_dot_pair(h=64, w=128, seed=0):
     left = np.empty_like(right)
     for y in range(h):
         left[y] = np.interp(xs[y], np.arange(w), right[y])
+    left[20:44, 42:50] = cv2.GaussianBlur(rng.integers(0, 256, (24, 8)).astype(np.float32), (3, 3), 0.8)
     return left.clip(0, 255).astype(np.uint8), right.clip(0, 255).astype(np.uint8), disp
 
 
@@ -217,7 +220,7 @@ def test_kitti2015_guided_bad3(shared_data):
         hints, mask = H.kitti_protocol(gt, valid, seed=0)
         bad0 += _bad(sgm(left, right, 128), gt, valid, 3.0)
         bad1 += _bad(sgm(left, right, 128, hints, mask, k=10, c=1), gt, valid, 3.0)
-    assert bad1 <= 0.6 * bad0, (bad0 / 2, bad1 / 2)
+    assert bad1 <= 0.55 * bad0, (bad0 / 2, bad1 / 2)  # issue 8 target
 
 
 def test_middlebury_motorcycle_guided_bad2(shared_data):
@@ -230,4 +233,4 @@ def test_middlebury_motorcycle_guided_bad2(shared_data):
     hints, mask = H.sample_from_gt(gt, valid, 0.05, seed=0)
     bad0 = _bad(sgm(left, right, ndisp), gt, valid, 2.0)
     bad1 = _bad(sgm(left, right, ndisp, hints, mask, k=10, c=1), gt, valid, 2.0)
-    assert bad1 <= 0.7 * bad0, (bad0, bad1)
+    assert bad1 <= 0.65 * bad0, (bad0, bad1)  # issue 8 target

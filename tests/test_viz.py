@@ -1,4 +1,4 @@
-"""Figures: colour maps, error map, hint overlay, panel, charts and the atomic PNG writer."""
+"""Figures: colour maps, hint overlay, the matplotlib panel, heat map, curves and the atomic figure writer."""
 
 from __future__ import annotations
 
@@ -45,24 +45,6 @@ class TestColorize:
         with pytest.raises(GStereoError, match="max_disp"):
             viz.colorize_disparity(np.zeros((2, 2)), 0)
 
-    def test_feature_error_bins(self):
-        gt = np.full((1, 5), 100.0, np.float32)
-        pred = gt + np.array([[0.0, 1.0, 5.0, 60.0, np.nan]], np.float32)
-        valid = np.array([[True, True, True, True, True]])
-        err = viz.colorize_error(pred, gt, valid, abs_thresh=3.0, rel_thresh=None)
-        bins = dict(viz.KITTI_ERROR_BINS)
-        assert tuple(err[0, 0]) == bins[0.0625]  # zero error: the first (blue) bin
-        assert tuple(err[0, 1]) == bins[0.5]  # 1/3 -> (0.25, 0.5]
-        assert tuple(err[0, 2]) == bins[2.0]  # 5/3 -> (1, 2]
-        assert tuple(err[0, 3]) == bins[math.inf]  # 20 -> beyond 16
-        assert tuple(err[0, 4]) == bins[math.inf]  # missing prediction counts as the worst
-        valid[0, 2] = False
-        assert not viz.colorize_error(pred, gt, valid)[0, 2].any()  # no GT -> black
-        # KITTI 2015 normalisation: 5 px on gt=100 is 1 of 5% -> (0.5, 1]
-        assert tuple(viz.colorize_error(pred, gt, np.ones_like(valid))[0, 2]) == bins[1.0]
-        with pytest.raises(GStereoError, match="mismatch"):
-            viz.colorize_error(pred, gt[:, :3], valid)
-
     def test_feature_hint_dots(self):
         img = np.full((20, 20, 3), 200, np.uint8)
         hints = np.zeros((20, 20), np.float32)
@@ -80,74 +62,82 @@ class TestPanel:
     def test_cardinality(self):
         left, pred, gt, valid, hints, mask = _scene()
         full = viz.panel(left, pred, gt, valid, hints, mask, {"bad3": 12.5, "avg": 1.23}, "test", max_disp=32)
-        assert full.dtype == np.uint8 and full.ndim == 3 and full.shape[1] == 96
-        assert full.shape[0] == 28 + 4 * 48 + 3 * 3  # title + 4 tiles + separators
-        bare = viz.panel(left, pred)
-        assert bare.shape == (2 * 48 + 3, 96, 3)
+        images = [ax for ax in full.axes if ax.get_images()]
+        assert [ax.get_title() for ax in images] == ["left image", "disparity", "error", "hints (4.9% of the image)"]
+        assert sorted(ax.get_ylabel() for ax in full.axes if not ax.get_images()) == \
+            ["disparity (px)", "hint (px)", "|d - GT| (px)"]  # colour bars in px
+        assert len(viz.panel(left, pred).axes) == 3  # image, disparity + its colour bar
 
-    def test_feature_metrics_printed(self):
+    def test_feature_metrics_and_error_bins(self):
         left, pred, gt, valid, _, _ = _scene(64, 256)
-        with_m = viz.panel(left, pred, gt, valid, metrics={"bad3": 27.6, "avg": 2.82}, max_disp=32)
-        without = viz.panel(left, pred, gt, valid, max_disp=32)
-        tile = np.s_[64 + 3 : 2 * 64 + 3]
-        assert not np.array_equal(with_m[tile], without[tile])
+        fig = viz.panel(left, pred, gt, valid, metrics={"bad3": 27.6, "avg": 2.82}, max_disp=32)
+        assert [t.get_text() for t in fig.axes[1].texts] == [">3 = 27.6%\navg = 2.82"]
         assert viz.metric_lines({"bad3": 27.6, "avg": 2.82, "n": 5}) == [">3 = 27.6%", "avg = 2.82"]
+        err = fig.axes[2].get_images()[0]
+        cmap, norm = err.get_cmap(), err.norm
+        bins = dict(viz.KITTI_ERROR_BINS)
+        rgb = lambda e: tuple(int(round(255 * x)) for x in cmap(norm(e))[:3])  # noqa: E731
+        assert rgb(0.0) == bins[0.0625] and rgb(1.0) == bins[0.5] and rgb(5.0) == bins[2.0]  # 3 px x 2^k bins
+        assert rgb(60.0) == bins[math.inf]
+        assert err.get_array().mask[:10].all()  # no GT: masked (black)
 
     def test_exception(self):
-        left, pred, *_ = _scene()
+        left, pred, gt, *_ = _scene()
         with pytest.raises(GStereoError, match="does not match"):
             viz.panel(left, pred[:10])
         with pytest.raises(GStereoError, match="uint8"):
             viz.panel(left.astype(np.float32), pred)
+        with pytest.raises(GStereoError, match="GT"):
+            viz.panel(left, pred, gt[:10])
 
 
 class TestCharts:
     def test_heatmap(self):
         grid = np.array([[5.0, 3.0, 4.0], [2.9, 2.1, np.nan]])
-        img = viz.heatmap(grid, ["k=1", "k=10"], ["0.1", "1", "10"], "bad-3", best="min", xlabel="c", ylabel="k")
-        assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
-        assert img.shape[0] > 2 * 72 and img.shape[1] > 3 * 72
-        assert (np.abs(img.astype(int) - (230, 30, 30)).sum(-1) == 0).sum() > 100  # best cell outlined
+        fig = viz.heatmap(grid, ["k=1", "k=10"], ["0.1", "1", "10"], "bad-3", best="min", xlabel="c", ylabel="k",
+                          fmt="{:.1f}", reference_best=(0, 1))
+        ax = fig.axes[0]
+        assert [t.get_text() for t in ax.texts] == ["5.0", "3.0", "4.0", "2.9", "2.1", "—"]
+        best = [p for p in ax.patches if p.get_edgecolor()[:3] == (1.0, 0.0, 0.0)]
+        assert len(best) == 1 and best[0].get_xy() == pytest.approx((1 - 0.47, 1 - 0.47))  # cell (1, 1) = 2.1
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == ["best", "paper's best"]
+        assert ax.get_xlabel() == "c" and ax.get_ylabel() == "k"
         with pytest.raises(GStereoError, match="labels"):
             viz.heatmap(grid, ["a"], ["x", "y", "z"])
         with pytest.raises(GStereoError, match="best"):
             viz.heatmap(grid, ["a", "b"], ["x", "y", "z"], best="low")
 
     def test_line_plot(self):
-        xs = [0.01, 0.05, 0.1]
-        img = viz.line_plot(xs, {"a": [3, 2, 1], "b": [4, np.nan, 2]}, "density", "bad-3", "sweep", logx=True,
-                            size=(500, 300))
-        assert img.shape == (300, 500, 3) and img.dtype == np.uint8
-        blue = (np.abs(img.astype(int) - viz.PALETTE[0]).sum(-1) < 30).sum()
-        assert blue > 200  # the first series is drawn
+        fig, axes = viz.new_figure()
+        ax = viz.line_plot(axes[0, 0], [0.01, 0.05, 0.1], {"a": [3, 2, 1], "b": [4, np.nan, 2]}, "density", "bad-3",
+                           "sweep", logx=True, points={"a": ([0.05], [2.5])}, flat=["b"])
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == ["a", "b", "a (paper)"]
+        assert ax.get_xscale() == "log" and ax.get_xlabel() == "density" and ax.get_ylabel() == "bad-3"
+        assert ax.lines[1].get_linestyle() == "--" and ax.lines[1].get_color() == ax.lines[0].get_color()  # baseline of a
+        assert ax.lines[2].get_color() == ax.lines[0].get_color() and ax.lines[2].get_marker() == "D"  # paper's point
         with pytest.raises(GStereoError, match="shape"):
-            viz.line_plot(xs, {"a": [1, 2]})
+            viz.line_plot(ax, [1, 2, 3], {"a": [1, 2]})
         with pytest.raises(GStereoError, match="logx"):
-            viz.line_plot([0, 1, 2], {"a": [1, 2, 3]}, logx=True)
+            viz.line_plot(ax, [0, 1, 2], {"a": [1, 2, 3]}, logx=True)
         with pytest.raises(GStereoError, match="at least one"):
-            viz.line_plot(xs, {})
-
-    def test_nice_ticks(self):
-        assert np.allclose(viz.nice_ticks(0.0, 10.0), [0, 2, 4, 6, 8, 10])
-        t = viz.nice_ticks(0.13, 0.87)
-        assert t[0] <= 0.13 and t[-1] >= 0.87 and len(t) <= 8
+            viz.line_plot(ax, [1], {})
 
 
-class TestSavePng:
-    def test_smoke_round_trip(self, tmp_path):
-        img = np.zeros((8, 10, 3), np.uint8)
-        img[..., 0] = 255  # red in RGB
-        p = viz.save_png(tmp_path / "sub" / "a.png", img)
-        back = cv2.imread(str(p))[..., ::-1]
-        assert np.array_equal(back, img)
-        assert sorted(os.listdir(tmp_path / "sub")) == ["a.png"]  # no temp file left
-        g16 = (np.arange(20, dtype=np.uint16) * 1000).reshape(4, 5)
-        assert np.array_equal(cv2.imread(str(viz.save_png(tmp_path / "g.png", g16)), -1), g16)
+class TestSaveFigure:
+    @pytest.mark.parametrize("fmt, magic", [("png", b"\x89PNG"), ("pdf", b"%PDF"), ("svg", b"<?xml")])
+    def test_smoke_formats(self, tmp_path, fmt, magic):
+        fig = viz.heatmap(np.eye(2), ["a", "b"], ["x", "y"])
+        p = viz.save_figure(fig, tmp_path / "sub" / "kc", fmt)
+        assert p.name == f"kc.{fmt}" and p.read_bytes().startswith(magic)
+        assert sorted(os.listdir(tmp_path / "sub")) == [p.name]  # no temp file left
+        again = viz.save_figure(viz.heatmap(np.eye(2), ["a", "b"], ["x", "y"]), tmp_path / "again", fmt)
+        assert again.read_bytes() == p.read_bytes()  # no dates inside
 
     def test_exception(self, tmp_path):
-        with pytest.raises(GStereoError, match="uint8"):
-            viz.save_png(tmp_path / "x.png", np.zeros((4, 4, 3), np.float32))
+        fig = viz.heatmap(np.eye(2), ["a", "b"], ["x", "y"])
+        with pytest.raises(GStereoError, match="png, pdf, svg; got 'bmp'"):
+            viz.save_figure(fig, tmp_path / "x.bmp")
         blocker = tmp_path / "file"
         blocker.write_text("not a folder")
         with pytest.raises(GStereoError, match="cannot write"):
-            viz.save_png(blocker / "x.png", np.zeros((4, 4, 3), np.uint8))
+            viz.save_figure(fig, blocker / "x.png")

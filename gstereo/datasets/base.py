@@ -79,6 +79,13 @@ class StereoDataset:
 
 
 # ---------------------------------------------------------------- helpers for the dataset modules
+def no_gt(image: np.ndarray) -> tuple:
+    """GT of a pair from a split without GT (a benchmark's test set): (disp zeros (H, W) float32,
+    valid all False (H, W) bool) for an (H, W, 3) image. Metrics of such a pair are empty."""
+    h, w = image.shape[:2]
+    return np.zeros((h, w), np.float32), np.zeros((h, w), bool)
+
+
 def require_dir(path: Path | str | None, label: str, source: str) -> Path:
     """``path`` as a Path, or a one-line error saying what was expected there and where to get it.
 

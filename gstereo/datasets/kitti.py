@@ -1,4 +1,5 @@
-"""KITTI 2012 (``kitti12``) and KITTI 2015 (``kitti15``) stereo: lists the official ``training/`` layout.
+"""KITTI 2012 (``kitti12``) and KITTI 2015 (``kitti15``) stereo: lists the official ``training/`` layout
+(and ``testing/``, the same image folders without GT).
 
 KITTI 2015: ``training/image_2``, ``image_3``, ``disp_occ_0`` (all), ``disp_noc_0`` (non-occluded),
 optional ``calib_cam_to_cam/<id>.txt``. KITTI 2012: ``training/colored_0``, ``colored_1``,
@@ -14,7 +15,7 @@ from typing import Any, Dict, List, Optional
 from ..errors import GStereoError
 from ..io import read_image, read_kitti_calib, read_kitti_png
 from . import DATASETS
-from .base import StereoDataset, StereoSample, require_dir, select_scenes
+from .base import StereoDataset, StereoSample, no_gt, require_dir, select_scenes
 
 # 2011_09_26 rectified calibration (P_rect_02 / P_rect_03), used when a frame has no calib file
 DEFAULT_CALIB = {"focal": 721.5377, "baseline": 0.5327, "cx": 609.5593, "cy": 172.854}
@@ -30,7 +31,8 @@ LAYOUTS: Dict[str, Dict[str, str]] = {
 
 
 class KITTIStereo(StereoDataset):
-    """KITTI training frames with GT: ``name`` is the frame id (``000000_10``)."""
+    """KITTI frames: ``training`` with GT, ``testing`` without (for ``gstereo predict``); ``name`` is
+    the frame id (``000000_10``)."""
 
     default_max_disp = 192
 
@@ -39,21 +41,23 @@ class KITTIStereo(StereoDataset):
         super().__init__()
         self.name, self.layout = which, LAYOUTS[which]
         lay = self.layout
-        if split != "training":
-            raise GStereoError(f"{lay['label']}: split must be 'training' (only it has GT), got {split!r}")
+        if split not in ("training", "testing"):
+            raise GStereoError(f"{lay['label']}: split must be 'training' (with GT) or 'testing' (no GT), got {split!r}")
         base = require_dir(require_dir(root, lay["label"], lay["source"]) / split, lay["label"], lay["source"])
         left_dir = require_dir(base / lay["left"], lay["label"], lay["source"])
-        require_dir(base / lay["occ"], f"{lay['label']} GT", lay["source"])
+        has_gt = split == "training"
+        if has_gt:
+            require_dir(base / lay["occ"], f"{lay['label']} GT", lay["source"])
         items: List[Dict[str, Any]] = []
         for left in sorted(left_dir.glob("*_10.png")):
             fid = left.stem
             occ = base / lay["occ"] / left.name
-            if not occ.is_file():
+            if has_gt and not occ.is_file():
                 raise GStereoError(f"{lay['label']}: frame {fid} has no GT ({occ} missing)")
             noc = base / lay["noc"] / left.name
             calib = base / lay["calib"] / f"{fid.split('_')[0]}.txt"
-            items.append(dict(name=fid, left=left, right=base / lay["right"] / left.name, disp=occ,
-                              noc=noc if noc.is_file() else None, calib=calib if calib.is_file() else None))
+            items.append(dict(name=fid, left=left, right=base / lay["right"] / left.name, disp=occ if has_gt else None,
+                              noc=noc if has_gt and noc.is_file() else None, calib=calib if calib.is_file() else None))
         if not items:
             raise GStereoError(f"{lay['label']}: no *_10.png frames in {left_dir} ({lay['source']})")
         self.items = select_scenes(items, scenes, lay["label"])
@@ -70,13 +74,14 @@ class KITTIStereo(StereoDataset):
         return dict(focal=f, baseline=float(pl[3] - pr[3]) / f, cx=float(pl[2]), cy=float(pl[6]), source=str(path))
 
     def load(self, item: Dict[str, Any]) -> StereoSample:
-        disp, valid = read_kitti_png(item["disp"])
+        left = read_image(item["left"])
+        disp, valid = read_kitti_png(item["disp"]) if item["disp"] is not None else no_gt(left)
         noc = None
         if item["noc"] is not None:
             _, noc = read_kitti_png(item["noc"])
             noc &= valid
         return StereoSample(
-            name=item["name"], left=read_image(item["left"]), right=read_image(item["right"]),
+            name=item["name"], left=left, right=read_image(item["right"]),
             disp=disp, valid=valid, noc=noc, calib=self._calib(item["calib"]),
             max_disp=self.max_disp or self.default_max_disp,
         )
@@ -85,12 +90,12 @@ class KITTIStereo(StereoDataset):
 @DATASETS.register("kitti15")
 def kitti15(root: Optional[str | Path] = None, split: str = "training", scenes: Optional[List[str]] = None,
             max_disp: Optional[int] = None) -> KITTIStereo:
-    """KITTI 2015 stereo training frames (root holds training/image_2 ...); max_disp 192."""
+    """KITTI 2015 stereo frames (root holds training/image_2 ..., testing/image_2 ...); max_disp 192."""
     return KITTIStereo("kitti15", root, split, scenes, max_disp)
 
 
 @DATASETS.register("kitti12")
 def kitti12(root: Optional[str | Path] = None, split: str = "training", scenes: Optional[List[str]] = None,
             max_disp: Optional[int] = None) -> KITTIStereo:
-    """KITTI 2012 stereo training frames (root holds training/colored_0 ...); max_disp 192."""
+    """KITTI 2012 stereo frames (root holds training/colored_0 ..., testing/colored_0 ...); max_disp 192."""
     return KITTIStereo("kitti12", root, split, scenes, max_disp)

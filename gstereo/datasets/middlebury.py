@@ -3,7 +3,8 @@
 ``middlebury`` splits are ``<subset><resolution>``: ``trainingQ|H|F`` lists MiddEval3
 ``training<R>/<scene>/{im0,im1.png, disp0GT.pfm, mask0nocc.png, calib.txt}``; ``additionalQ|H|F``
 lists the 13 full-size 2014 scenes ``<Scene>-perfect/{im0,im1.png, disp0.pfm, calib.txt}`` and
-downscales them on load (images INTER_AREA, disparity / scale over whole blocks of GT, masks nearest).
+downscales them on load (images INTER_AREA, disparity / scale over whole blocks of GT, masks nearest);
+``testQ|H|F`` lists MiddEval3 ``test<R>/<scene>/{im0,im1.png, calib.txt}`` (no GT, for ``gstereo predict``).
 GT inf = unknown; mask 255 = non-occluded (128 occluded). ``max_disp`` is calib ``ndisp`` at the
 loaded resolution.
 """
@@ -21,7 +22,7 @@ import numpy as np
 from ..errors import GStereoError
 from ..io import read_gray, read_image, read_middlebury_calib, read_pfm_disparity, read_scaled_png
 from . import DATASETS
-from .base import StereoDataset, StereoSample, require_dir, select_scenes
+from .base import StereoDataset, StereoSample, no_gt, require_dir, select_scenes
 
 # The 2014 scenes with GT outside MiddEval3 training (PROTOCOLS.md, the paper's "additional" split)
 ADDITIONAL = ["Backpack", "Bicycle1", "Cable", "Classroom1", "Couch", "Flowers", "Mask", "Shopvac",
@@ -79,9 +80,9 @@ class Middlebury(StereoDataset):
                  scenes: Optional[List[str]] = None, max_disp: Optional[int] = None,
                  resolution: Optional[str] = None) -> None:
         super().__init__()
-        m = re.fullmatch(r"(training|additional)[-/]?([QHF]?)", split)
+        m = re.fullmatch(r"(training|additional|test)[-/]?([QHF]?)", split)
         if m is None:
-            raise GStereoError(f"middlebury: split must be training|additional + Q|H|F (e.g. 'additionalQ'), got {split!r}")
+            raise GStereoError(f"middlebury: split must be training|additional|test + Q|H|F (e.g. 'additionalQ'), got {split!r}")
         subset, res = m.group(1), m.group(2) or resolution or "Q"
         if resolution is not None and resolution != res:
             raise GStereoError(f"middlebury: split {split!r} and resolution {resolution!r} disagree")
@@ -89,19 +90,24 @@ class Middlebury(StereoDataset):
             raise GStereoError(f"middlebury: resolution must be Q, H or F, got {res!r}")
         self.split, self.resolution, self.max_disp = f"{subset}{res}", res, max_disp
         label = f"Middlebury {subset}{res}"
-        src = SRC_EVAL3.replace("<R>", res) if subset == "training" else SRC_2014
+        src = SRC_2014 if subset == "additional" else SRC_EVAL3.replace("<R>", res)
         base = require_dir(root, label, src)
-        items = self._list_training(base, res, label, src) if subset == "training" else self._list_additional(base, res, label)
+        items = self._list_additional(base, res, label) if subset == "additional" else \
+            self._list_eval3(base, subset, res, label, src)
         if not items:
-            want = f"training{res}/<scene>/im0.png" if subset == "training" else "Backpack-perfect/ ... Umbrella-perfect/"
+            want = "Backpack-perfect/ ... Umbrella-perfect/" if subset == "additional" else f"{subset}{res}/<scene>/im0.png"
             raise GStereoError(f"{label}: no scenes found, expected {base}/{want} ({src})")
         self.items = select_scenes(items, scenes, label)
 
     @staticmethod
-    def _list_training(base: Path, res: str, label: str, src: str) -> List[Dict[str, Any]]:
-        folder = require_dir(base / f"training{res}", label, src)
+    def _list_eval3(base: Path, subset: str, res: str, label: str, src: str) -> List[Dict[str, Any]]:
+        folder = require_dir(base / f"{subset}{res}", label, src)
         items = []
         for d in sorted(p for p in folder.iterdir() if (p / "im0.png").is_file()):
+            if subset == "test":
+                items.append(dict(name=d.name, left=d / "im0.png", right=d / "im1.png", disp=None, noc=None,
+                                  calib=d / "calib.txt", scale=1))
+                continue
             if not (d / "disp0GT.pfm").is_file():
                 raise GStereoError(f"{label}: scene {d.name} has no GT ({d / 'disp0GT.pfm'} missing; {src})")
             items.append(dict(name=d.name, left=d / "im0.png", right=d / "im1.png", disp=d / "disp0GT.pfm",
@@ -126,13 +132,19 @@ class Middlebury(StereoDataset):
     def load(self, item: Dict[str, Any]) -> StereoSample:
         s = item["scale"]
         left, right = read_image(item["left"]), read_image(item["right"])
-        disp, valid = read_pfm_disparity(item["disp"])
+        disp, valid = read_pfm_disparity(item["disp"]) if item["disp"] is not None else no_gt(left)
+        mask = read_gray(item["noc"], "occlusion mask") if item["noc"] is not None else None
+        for what, path, a in (("right image", item["right"], right), ("GT", item["disp"], disp),
+                              ("occlusion mask", item["noc"], mask)):
+            if a is not None and a.shape[:2] != left.shape[:2]:  # never resized to fit: a wrong file
+                raise GStereoError(f"{item['name']}: {what} {path} is {a.shape[1]}x{a.shape[0]} px but the left "
+                                   f"image {item['left']} is {left.shape[1]}x{left.shape[0]}; they must be the same size")
         disp, valid = downscale_disparity(disp, valid, s)
         shape = disp.shape
         left, right = _resize(left, shape, cv2.INTER_AREA), _resize(right, shape, cv2.INTER_AREA)
         noc = None
-        if item["noc"] is not None:
-            noc = (_resize(read_gray(item["noc"], "occlusion mask"), shape, cv2.INTER_NEAREST) == 255) & valid
+        if mask is not None:
+            noc = (_resize(mask, shape, cv2.INTER_NEAREST) == 255) & valid
         calib: Dict[str, Any] = read_middlebury_calib(item["calib"])
         for k in _PIXEL_KEYS:
             if k in calib:

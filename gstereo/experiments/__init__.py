@@ -3,8 +3,8 @@
 - :mod:`.config`: read the YAML (``include:``, profiles, error locations).
 - :mod:`.matrix`: expand tables into runs (stable ids) and the trainings they need.
 - :mod:`.runner`: execute with resume and ``--shard i/n``.
-- :mod:`.report`: records -> Markdown / LaTeX, the paper's value beside ours.
-- :mod:`.plots`: k/c heat maps and the hint-density curve.
+- :mod:`.report`: records (as DataFrames) -> Markdown / LaTeX, the paper's value beside ours; CSV / JSON.
+- :mod:`.plots`: k/c heat maps and the hint-density curve (matplotlib: PNG, PDF, SVG).
 - :mod:`.reference`: the paper's numbers read back from its LaTeX (transcription check).
 """
 

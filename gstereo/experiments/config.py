@@ -1,7 +1,8 @@
 """Read experiments.yaml: ``include:`` chains, profiles, and where every value came from.
 
 Errors name the file, the entry and the field (``experiments.yaml: tables.kitti15.blocks[0].rows[2]:
-missing field 'model'``), so a typo is found without reading code.
+missing field 'model'``), so a typo is found without reading code. Every loaded file is checked
+against the schema of :mod:`.schema` (unknown keys, wrong types, unknown metric columns).
 """
 
 from __future__ import annotations
@@ -67,10 +68,15 @@ def find_config(path: Optional[Union[str, Path]] = None) -> Path:
 
 
 def load_config(path: Optional[Union[str, Path]] = None) -> Config:
-    """Load an experiments file and its ``include:`` chain (the including file wins)."""
+    """Load an experiments file and its ``include:`` chain (the including file wins), validated
+    against :mod:`.schema` (every section, profiles included)."""
+    from .schema import validate
+
     p = find_config(path)
     data, origin = _load(p, ())
-    return Config(data, p, origin)
+    cfg = Config(data, p, origin)
+    validate(data, cfg.where)
+    return cfg
 
 
 def _load(path: Path, seen: Tuple[Path, ...]) -> Tuple[Dict[str, Any], Dict[Path_, Tuple[str, Path_]]]:

@@ -15,8 +15,9 @@
 #   recipes    training schedules: TrainConfig fields (gstereo.training.TrainConfig) by name; `by_net`
 #              gives per-network overrides; "{net}" in a value is the network's name.
 #   models     alias -> {net, weights} (a checkpoint you have) or {net, train: {dataset, guide, init, recipe}}
-#              (the runner trains it first; `init` names another model alias, a dependency). A name with
-#              `{net}` is a template expanded once for every network in `learned_nets`.
+#              (the runner trains it first; `init` names another model alias, a dependency), optionally
+#              `kwargs` / `eval_kwargs` over the network's. A name with `{net}` is a template expanded once
+#              for every network in `learned_nets`.
 #   tables     the paper's tables: blocks of rows (model alias, test-time guide, `fusion` baseline wrapping
 #              the model: a name or {name, requires, ...kwargs}, `run` = RunConfig overrides),
 #              columns (metric keys, `region.metric` for a region other than `all`), the paper's numbers
@@ -41,10 +42,16 @@ defaults:
 
 learned_nets: [iresnet, psmnet]
 
+# The paper's settings, explicit so that the run ids name them: hints reach the 1/4-resolution volume by
+# nearest sampling (pixel (4i, 4j), the official demo's); PSMNet upsamples as the official guided demo
+# (align_corners=True on the final trilinear upsampling only), the setting the official weights expect.
 networks:
-  iresnet: {pipeline: iresnet}
-  psmnet: {pipeline: psmnet}
+  iresnet: {pipeline: iresnet, kwargs: {guide_mode: nearest}}
+  psmnet: {pipeline: psmnet, kwargs: {guide_mode: nearest, align_corners: demo}}
   sgm: {pipeline: sgm}
+  sgbm: {pipeline: opencv-sgbm}
+  mccnn: {pipeline: mccnn-sgm}
+  raft: {pipeline: raft-stereo, kwargs: {guide_mode: nearest}}   # the VPP reference's guided RAFT-Stereo
 
 datasets:
   # training sets
@@ -60,12 +67,39 @@ datasets:
   eth3d_test: {dataset: eth3d, root: "{data_root}/eth3d", split: test, thresholds: [0.5, 1, 2, 4], label: ETH3D training minus the fine-tuning scenes}
   eth3d_all: {dataset: eth3d, root: "{data_root}/eth3d", split: all, thresholds: [0.5, 1, 2, 4], label: ETH3D training (all 27)}
   kitti_raw_0011: {dataset: kitti-raw, root: "{data_root}/kitti_raw", kwargs: {drives: [2011_09_26_drive_0011], gt_root: "{data_root}/kitti_depth"}, hints: lidar, thresholds: [2], label: KITTI raw 2011_09_26_0011 + Velodyne}
+  # the `guidance` table: one table per dataset (variant); the specs equal the paper tables' so the
+  # unguided runs are shared; the guided rows set the hints (1% / 5% of the GT pixels) themselves
+  guidance_eval: &guidance_eval
+    - {variant: kitti15, label: KITTI 2015 training, dataset: kitti15, root: "{data_root}/kitti2015", split: training, hints: kitti, density: 0.15, thresholds: [2, 3, 4, 5]}
+    - {variant: kitti12, label: KITTI 2012 training, dataset: kitti12, root: "{data_root}/kitti2012", split: training, hints: kitti, density: 0.15, thresholds: [2, 3, 4, 5]}
+    - {variant: middlebury, label: MiddEval3 trainingQ, dataset: middlebury, root: "{data_root}/middlebury2014", split: trainingQ, thresholds: [0.5, 1, 2, 4]}
+    - {variant: eth3d, label: ETH3D training (all 27), dataset: eth3d, root: "{data_root}/eth3d", split: all, thresholds: [0.5, 1, 2, 4]}
+  guidance_eval_nets: *guidance_eval
+  guidance_eval_trained: *guidance_eval   # networks trained with hints (-gd-tr, -vpp-tr)
+  guidance_eval_mccnn:                   # MC-CNN+SGM runs where its pretrained weights are
+    - {variant: middlebury, label: MiddEval3 trainingQ, dataset: middlebury, root: "{data_root}/middlebury2014", split: trainingQ, thresholds: [0.5, 1, 2, 4], requires: "{data_root}/weights/mccnn/mc_cnn_fast_mb_weights.pt"}
+    - {variant: kitti15, label: KITTI 2015 training, dataset: kitti15, root: "{data_root}/kitti2015", split: training, hints: kitti, density: 0.15, thresholds: [2, 3, 4, 5], requires: "{data_root}/weights/mccnn/mc_cnn_fast_mb_weights.pt"}
 
+# Where every number comes from (the presets' own sources are in gstereo/training/recipes.py):
 recipes:
+  # Sec. 4.1: "Both networks were pre-trained on synthetic data following authors' instructions: 10 epochs
+  # for PSMNet and 650k iterations for iResNet. The only difference was the batch size of 3 used for PSMNet
+  # [...] The proposed guided versions of these networks were trained accordingly following the same protocol."
   sceneflow: {recipe: "{net}-sceneflow"}
+  # Sec. 4.1: "Fine-tuning on realistic datasets was carried out following the guidelines from the original
+  # works when available. In particular, both papers reported results and a detailed training protocol for
+  # KITTI": PSMNet's finetune.py, 300 epochs, lr 1e-3 then 1e-4 after epoch 200 (the -ft-gd-tr models too).
   kitti: {recipe: "{net}-kitti-ft"}
+  # Sec. 4.3 (Middlebury): "Regarding fine-tuning, we ran about 300 epochs for each baseline architecture".
   middlebury: {recipe: "{net}-kitti-ft", epochs: 300}
+  # Sec. 4.3: "Finally, we fine-tuned iResNet-ft-gd-tr and PSMNet-ft-gd-tr for about 30 epochs, sufficient
+  # to reach the best performance."
+  middlebury_gd_tr: {recipe: "{net}-kitti-ft", epochs: 30}
+  # Sec. 4.4 (ETH3D): "For -ft models, we perform the same number of training epochs as for Middlebury".
   eth3d: {recipe: "{net}-kitti-ft", epochs: 300}
+  # the same as Middlebury's -ft-gd-tr ("Training [...] leads to the same outcome noticed during our
+  # experiments on Middlebury"; the paper gives no other length).
+  eth3d_gd_tr: {recipe: "{net}-kitti-ft", epochs: 30}
 
 models:
   "{net}":                 {net: "{net}", train: {dataset: sceneflow, guide: none, recipe: sceneflow}}
@@ -73,10 +107,23 @@ models:
   "{net}-ft-kitti":        {net: "{net}", train: {dataset: kitti12_train, guide: none, init: "{net}", recipe: kitti}}
   "{net}-ft-gd-tr-kitti":  {net: "{net}", train: {dataset: kitti12_train, guide: train, init: "{net}-gd-tr", recipe: kitti}}
   "{net}-ft-mb":           {net: "{net}", train: {dataset: middlebury_trainingQ, guide: none, init: "{net}", recipe: middlebury}}
-  "{net}-ft-gd-tr-mb":     {net: "{net}", train: {dataset: middlebury_trainingQ, guide: train, init: "{net}-gd-tr", recipe: middlebury}}
+  "{net}-ft-gd-tr-mb":     {net: "{net}", train: {dataset: middlebury_trainingQ, guide: train, init: "{net}-gd-tr", recipe: middlebury_gd_tr}}
   "{net}-ft-eth3d":        {net: "{net}", train: {dataset: eth3d_ft, guide: none, init: "{net}", recipe: eth3d}}
-  "{net}-ft-gd-tr-eth3d":  {net: "{net}", train: {dataset: eth3d_ft, guide: train, init: "{net}-gd-tr", recipe: eth3d}}
+  "{net}-ft-gd-tr-eth3d":  {net: "{net}", train: {dataset: eth3d_ft, guide: train, init: "{net}-gd-tr", recipe: eth3d_gd_tr}}
+  # the `resampling` table: gstereo's edge-aware average instead of the paper's nearest sampling. Models
+  # trained with hints are trained with it too; unguided trainings are shared (the mode acts at test time).
+  "{net}-avg":                {net: "{net}", eval_kwargs: {guide_mode: average}, train: {dataset: sceneflow, guide: none, recipe: sceneflow}}
+  "{net}-gd-tr-avg":          {net: "{net}", kwargs: {guide_mode: average}, train: {dataset: sceneflow, guide: train, recipe: sceneflow}}
+  "{net}-ft-kitti-avg":       {net: "{net}", eval_kwargs: {guide_mode: average}, train: {dataset: kitti12_train, guide: none, init: "{net}", recipe: kitti}}
+  "{net}-ft-gd-tr-kitti-avg": {net: "{net}", kwargs: {guide_mode: average}, train: {dataset: kitti12_train, guide: train, init: "{net}-gd-tr-avg", recipe: kitti}}
   sgm: {net: sgm}
+  # the `guidance` table: a black box, a learned cost with SGM, RAFT-Stereo, and networks trained with VPP
+  opencv-sgbm: {net: sgbm}
+  mccnn-sgm: {net: mccnn, weights: "{data_root}/weights/mccnn/mc_cnn_fast_mb_weights.pt"}
+  "{net}-vpp-tr": {net: "{net}", train: {dataset: sceneflow, guide: train, guidance: vpp, recipe: sceneflow}}
+  raft: {net: raft, train: {dataset: sceneflow, guide: none, recipe: sceneflow}}
+  raft-gd-tr: {net: raft, train: {dataset: sceneflow, guide: train, recipe: sceneflow}}
+  raft-vpp-tr: {net: raft, train: {dataset: sceneflow, guide: train, guidance: vpp, recipe: sceneflow}}
 
 tables:
   ablation:
@@ -259,6 +306,109 @@ tables:
           - {name: SGM+Marin et al. (opt.), model: sgm, fusion: marin, ref: [8.15, 9.54, 1.14, 1.24]}
           - {name: SGM-gd, model: sgm, guide: test, ref: [2.79, 3.03, 0.99, 0.99]}
 
+  resampling:
+    title: "Hints at the 1/4-resolution volume on KITTI 2015: nearest sampling (the paper) vs edge-aware average (gstereo)"
+    label: tab:resampling
+    paper: false   # beyond the paper; the nearest rows carry the paper's KITTI 2015 numbers (tab:kitti)
+    eval: kitti15
+    flags: [KITTI 12, Train, Average]
+    columns: [bad2, bad3, bad4, bad5, avg]
+    blocks:
+      - rows:
+          - {name: iResNet-gd, model: iresnet, guide: test, flags: [0, 0, 0], ref: [15.146, 8.208, 5.348, 3.881, 1.431]}
+          - {name: iResNet-gd-avg, model: iresnet-avg, guide: test, flags: [0, 0, 1]}
+          - {name: iResNet-gd-tr, model: iresnet-gd-tr, guide: test, flags: [0, 1, 0], ref: [7.266, 3.663, 2.388, 1.754, 0.904]}
+          - {name: iResNet-gd-tr-avg, model: iresnet-gd-tr-avg, guide: test, flags: [0, 1, 1]}
+      - rows:
+          - {name: iResNet-ft-gd, model: iresnet-ft-kitti, guide: test, flags: [1, 0, 0], ref: [7.695, 3.812, 2.524, 1.891, 0.994]}
+          - {name: iResNet-ft-gd-avg, model: iresnet-ft-kitti-avg, guide: test, flags: [1, 0, 1]}
+          - {name: iResNet-ft-gd-tr, model: iresnet-ft-gd-tr-kitti, guide: test, flags: [1, 1, 0], ref: [4.577, 2.239, 1.476, 1.099, 0.735]}
+          - {name: iResNet-ft-gd-tr-avg, model: iresnet-ft-gd-tr-kitti-avg, guide: test, flags: [1, 1, 1]}
+      - rows:
+          - {name: PSMNet-gd, model: psmnet, guide: test, flags: [0, 0, 0], ref: [33.386, 23.125, 17.598, 14.101, 3.900]}
+          - {name: PSMNet-gd-avg, model: psmnet-avg, guide: test, flags: [0, 0, 1]}
+          - {name: PSMNet-gd-tr, model: psmnet-gd-tr, guide: test, flags: [0, 1, 0], ref: [12.310, 3.896, 2.239, 1.608, 1.395]}
+          - {name: PSMNet-gd-tr-avg, model: psmnet-gd-tr-avg, guide: test, flags: [0, 1, 1]}
+      - rows:
+          - {name: PSMNet-ft-gd, model: psmnet-ft-kitti, guide: test, flags: [1, 0, 0], ref: [5.707, 3.098, 2.266, 1.842, 1.092]}
+          - {name: PSMNet-ft-gd-avg, model: psmnet-ft-kitti-avg, guide: test, flags: [1, 0, 1]}
+          - {name: PSMNet-ft-gd-tr, model: psmnet-ft-gd-tr-kitti, guide: test, flags: [1, 1, 0], ref: [2.738, 1.829, 1.513, 1.338, 0.763]}
+          - {name: PSMNet-ft-gd-tr-avg, model: psmnet-ft-gd-tr-kitti-avg, guide: test, flags: [1, 1, 1]}
+
+  guidance:
+    title: "Beyond the paper: guidance by modulation (-gd, Poggi et al. 2019) vs virtual pattern projection (-vpp, Bartolomei et al. ICCV 2023), hints 1% / 5% of the GT pixels. 'paper' = the VPP README figure 'Performance against competitors', read by eye (bad-2, dataset not named)"
+    label: tab:guidance
+    paper: false   # beyond the paper; the references are read from a figure of the VPP repository
+    columns: [bad2, bad3, avg]
+    blocks:
+      - name: SGM (census; VPP keeps the original left for the adaptive P2)
+        eval: guidance_eval
+        rows:
+          - {name: SGM, model: sgm}
+          - {name: SGM-gd 1%, model: sgm, guide: test, run: &gd1 {hints: gt, density: 0.01}}
+          - {name: SGM-gd 5%, model: sgm, guide: test, run: &gd5 {hints: gt, density: 0.05}}
+          - {name: SGM-vpp 1%, model: sgm, guide: test, run: &vpp1 {hints: gt, density: 0.01, guidance: vpp}}
+          - {name: SGM-vpp 5%, model: sgm, guide: test, run: &vpp5 {hints: gt, density: 0.05, guidance: vpp}}
+      - name: OpenCV SGBM (a black box, only VPP can guide it)
+        eval: guidance_eval
+        rows:
+          - {name: OpenCV SGBM, model: opencv-sgbm}
+          - {name: OpenCV SGBM-vpp 1%, model: opencv-sgbm, guide: test, run: *vpp1}
+          - {name: OpenCV SGBM-vpp 5%, model: opencv-sgbm, guide: test, run: *vpp5}
+      - name: MC-CNN fast + SGM (pretrained on Middlebury)
+        eval: guidance_eval_mccnn
+        rows:
+          - {name: MC-CNN+SGM, model: mccnn-sgm}
+          - {name: MC-CNN+SGM-gd 1%, model: mccnn-sgm, guide: test, run: *gd1}
+          - {name: MC-CNN+SGM-gd 5%, model: mccnn-sgm, guide: test, run: *gd5}
+          - {name: MC-CNN+SGM-vpp 1%, model: mccnn-sgm, guide: test, run: *vpp1}
+          - {name: MC-CNN+SGM-vpp 5%, model: mccnn-sgm, guide: test, run: *vpp5}
+      - name: PSMNet
+        eval: guidance_eval_nets
+        rows:
+          - {name: PSMNet, model: psmnet, ref: [31.1, null, null]}
+          - {name: PSMNet-gd 1%, model: psmnet, guide: test, run: *gd1, ref: [31.0, null, null]}
+          - {name: PSMNet-gd 5%, model: psmnet, guide: test, run: *gd5, ref: [30.6, null, null]}
+          - {name: PSMNet-vpp 1%, model: psmnet, guide: test, run: *vpp1, ref: [16.6, null, null]}
+          - {name: PSMNet-vpp 5%, model: psmnet, guide: test, run: *vpp5, ref: [16.1, null, null]}
+          - {name: PSMNet-gd-tr 1%, model: psmnet-gd-tr, guide: test, run: *gd1, ref: [20.0, null, null]}
+          - {name: PSMNet-gd-tr 5%, model: psmnet-gd-tr, guide: test, run: *gd5, ref: [12.5, null, null]}
+      - name: PSMNet trained with VPP
+        eval: guidance_eval_trained
+        rows:
+          - {name: PSMNet-vpp-tr 1%, model: psmnet-vpp-tr, guide: test, run: *vpp1, ref: [14.5, null, null]}
+          - {name: PSMNet-vpp-tr 5%, model: psmnet-vpp-tr, guide: test, run: *vpp5, ref: [13.0, null, null]}
+      - name: iResNet
+        eval: guidance_eval_nets
+        rows:
+          - {name: iResNet, model: iresnet}
+          - {name: iResNet-gd 1%, model: iresnet, guide: test, run: *gd1}
+          - {name: iResNet-gd 5%, model: iresnet, guide: test, run: *gd5}
+          - {name: iResNet-vpp 1%, model: iresnet, guide: test, run: *vpp1}
+          - {name: iResNet-vpp 5%, model: iresnet, guide: test, run: *vpp5}
+          - {name: iResNet-gd-tr 1%, model: iresnet-gd-tr, guide: test, run: *gd1}
+          - {name: iResNet-gd-tr 5%, model: iresnet-gd-tr, guide: test, run: *gd5}
+      - name: iResNet trained with VPP
+        eval: guidance_eval_trained
+        rows:
+          - {name: iResNet-vpp-tr 1%, model: iresnet-vpp-tr, guide: test, run: *vpp1}
+          - {name: iResNet-vpp-tr 5%, model: iresnet-vpp-tr, guide: test, run: *vpp5}
+      - name: RAFT-Stereo (guided on the level-0 correlation; VPP keeps the original left for the context)
+        eval: guidance_eval_nets
+        rows:
+          - {name: RAFT-Stereo, model: raft, ref: [15.7, null, null]}
+          - {name: RAFT-Stereo-gd 1%, model: raft, guide: test, run: *gd1, ref: [13.7, null, null]}
+          - {name: RAFT-Stereo-gd 5%, model: raft, guide: test, run: *gd5, ref: [11.6, null, null]}
+          - {name: RAFT-Stereo-vpp 1%, model: raft, guide: test, run: *vpp1, ref: [5.9, null, null]}
+          - {name: RAFT-Stereo-vpp 5%, model: raft, guide: test, run: *vpp5, ref: [5.2, null, null]}
+      - name: RAFT-Stereo trained with hints
+        eval: guidance_eval_trained
+        rows:
+          - {name: RAFT-Stereo-gd-tr 1%, model: raft-gd-tr, guide: test, run: *gd1, ref: [5.2, null, null]}
+          - {name: RAFT-Stereo-gd-tr 5%, model: raft-gd-tr, guide: test, run: *gd5, ref: [3.3, null, null]}
+          - {name: RAFT-Stereo-vpp-tr 1%, model: raft-vpp-tr, guide: test, run: *vpp1, ref: [3.6, null, null]}
+          - {name: RAFT-Stereo-vpp-tr 5%, model: raft-vpp-tr, guide: test, run: *vpp5, ref: [4.1, null, null]}
+
 figures:
   density:
     title: "Average error vs hint density"
@@ -289,16 +439,22 @@ profiles:
     data_root: ../shared/data
     defaults: {device: cpu, max_disp: 48}
     networks:
-      iresnet: {pipeline: iresnet-tiny, eval_kwargs: {amp: true}}
-      psmnet: {pipeline: psmnet-tiny, eval_kwargs: {amp: true}}
+      iresnet: {pipeline: iresnet-tiny, kwargs: {guide_mode: nearest}, eval_kwargs: {amp: true}}
+      psmnet: {pipeline: psmnet-tiny, kwargs: {guide_mode: nearest}, eval_kwargs: {amp: true}}
+      raft: {pipeline: raft-stereo-tiny, kwargs: {guide_mode: nearest}}
     # fixed step counts, no time cap: a resumed or sharded reproduction trains the same weights.
-    # Budget on 2 idle cores: tiny PSMNet ~0.6 s/step, tiny iResNet ~0.16 s/step (batch 4, 128x256, bf16):
+    # Budget on 2 idle cores with AMX: tiny PSMNet ~0.6 s/step, tiny iResNet ~0.16 s/step (batch 4, 128x256, bf16;
+    # float32 on CPUs without native bf16, see gstereo/precision.py; `reproduce` trains on 2 worker processes):
     # pre-training ~2.5 + 2 min per net, fine-tuning under a minute, evaluation ~5 min.
     recipes:
-      sceneflow: {recipe: cpu-tiny, steps: 250, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 800}}}
+      sceneflow: {recipe: cpu-tiny, steps: 250, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 800}, raft: {steps: 60, amp: false}}}
       kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 60, by_net: {iresnet: {steps: 150}}}
       middlebury: *tiny_ft
       eth3d: *tiny_ft
+      # not the paper's 10:1 ratio of -ft to -ft-gd-tr epochs: at this scale every fine-tune is one
+      # shared training (same config, same id) and a tenth of 60 steps would not move the weights
+      middlebury_gd_tr: *tiny_ft
+      eth3d_gd_tr: *tiny_ft
     datasets:
       # the same target-domain training set stands in for KITTI 12 / trainingQ / the ETH3D split, so the
       # three -ft models of each network are one training run (same config, same id)
@@ -328,5 +484,15 @@ profiles:
       kitti15_synthetic: {variant: synthetic, label: "synthetic target, 8 pairs", dataset: synthetic, split: test, kwargs: {domain: target, n: 8, height: 128, width: 256, max_disp: 48, seed: 15}, thresholds: [2, 3, 4, 5]}
       kitti_raw_0011:
         - {variant: synthetic, label: "synthetic target, 8 pairs, LiDAR-like hints sampled from GT", dataset: synthetic, split: test, kwargs: {domain: target, n: 8, height: 128, width: 256, max_disp: 48, seed: 11}, hints: lidar-sim, density: null, thresholds: [2]}
+      # the `guidance` table on the real samples only, kept small: every method on the 2 KITTI 2015 frames,
+      # the classical ones also on Middlebury Motorcycle; no network is trained with hints for it here
+      # (the -gd-tr rows reuse the paper tables' trainings; -vpp-tr and RAFT-Stereo-gd-tr: full profile)
+      guidance_eval:
+        - &kitti15_real {variant: kitti15, label: "KITTI 2015, 2 real frames", dataset: kitti15, root: "{data_root}/kitti2015", requires: "{data_root}/kitti2015", split: training, hints: kitti, density: 0.15, thresholds: [2, 3, 4, 5], max_disp: 192}
+        - &mb_real {variant: middlebury, label: "MiddEval3 trainingQ Motorcycle", dataset: middlebury, root: "{data_root}/middlebury2014", requires: "{data_root}/middlebury2014", split: trainingQ, thresholds: [0.5, 1, 2, 4], max_disp: 80}
+      guidance_eval_nets: [*kitti15_real]
+      guidance_eval_trained: []
+      guidance_eval_mccnn:
+        - {<<: *mb_real, requires: "{data_root}/weights/mccnn/mc_cnn_fast_mb_weights.pt"}
     figures:
       density: {eval: kitti15_synthetic}

@@ -24,11 +24,11 @@ CHECKPOINT = "checkpoint.pt"  # = gstereo.training.loop.CHECKPOINT (tests check 
 SPEC_KEYS = {"dataset", "root", "split", "scenes", "kwargs", "label", "variant", "requires"}
 SPEC_RUN_KEYS = {"hints", "density", "thresholds", "max_disp", "noise", "outliers", "hint_kwargs"}
 ROW_KEYS = {"name", "model", "guide", "fusion", "flags", "ref", "run"}
-MODEL_KEYS = {"net", "weights", "train"}
-TRAIN_KEYS = {"dataset", "guide", "init", "recipe", "density"}
+MODEL_KEYS = {"net", "weights", "train", "kwargs", "eval_kwargs"}
+TRAIN_KEYS = {"dataset", "guide", "init", "recipe", "density", "guidance"}
 NETWORK_KEYS = {"pipeline", "kwargs", "eval_kwargs"}
 # TrainConfig fields that do not change the trained weights (left out of the training id).
-_TRAIN_NOT_HASHED = ("out", "device", "resume", "num_workers", "save_every", "threads", "progress")
+_TRAIN_NOT_HASHED = ("out", "device", "resume", "num_workers", "save_every", "threads", "progress", "log_every")
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,16 @@ class Train:
     @property
     def checkpoint(self) -> str:
         return str(Path(self.config["out"]) / CHECKPOINT)
+
+
+@dataclass(frozen=True)
+class Absent:
+    """An evaluation set of a table or figure left out because the path its ``requires:`` names is absent."""
+
+    owner: str  # "table kitti15", "figure density"
+    variant: str
+    label: str
+    path: str
 
 
 @dataclass(frozen=True)
@@ -139,6 +149,7 @@ class Matrix:
     runs: Dict[str, Run]
     trains: Dict[str, Train]
     name_paths: Dict[str, Dict[str, Tuple[Key, ...]]] = field(default_factory=dict)  # for check_names
+    absent: List[Absent] = field(default_factory=list)  # evaluation sets skipped: data absent here
 
     def select(self, names: Sequence[str]) -> List[str]:
         """Run ids of the named tables / figures (``all``: everything), in matrix order."""
@@ -165,6 +176,37 @@ class Matrix:
                 chain.append(t)
                 t = self.trains[t].needs
             out += [t for t in reversed(chain) if t not in out]
+        return out
+
+    def inputs(self, rid: str) -> List[Tuple[str, str]]:
+        """``(what, path)`` of everything a run and the trainings before it read from disk: data roots,
+        a hint folder, weights or init checkpoints that no training of the matrix makes."""
+        cfg, out = self.runs[rid].config, []
+        if cfg.get("data_root"):
+            out.append((f"{cfg['dataset']} data", str(cfg["data_root"])))
+        if (cfg.get("hint_kwargs") or {}).get("dir"):
+            out.append(("hints", str(cfg["hint_kwargs"]["dir"])))
+        if cfg.get("weights") and self.runs[rid].needs is None:
+            out.append(("weights", str(cfg["weights"])))
+        for tid in self.trains_for([rid]):
+            t = self.trains[tid]
+            if t.config.get("data_root"):
+                out.append((f"{t.config['dataset']} training data", str(t.config["data_root"])))
+            if t.config.get("init") and t.needs is None:
+                out.append(("init weights", str(t.config["init"])))
+        return out
+
+    def missing(self, rid: str) -> List[str]:
+        """The paths of :meth:`inputs` that do not exist here."""
+        return [p for _, p in self.inputs(rid) if not Path(p).exists()]
+
+    def owners(self) -> Dict[str, List[str]]:
+        """Run id -> the tables / figures (``"table kitti15"``) it belongs to, in matrix order."""
+        out: Dict[str, List[str]] = {}
+        for kind, items in (("table", self.tables), ("figure", self.figures)):
+            for name, item in items.items():
+                for rid in dict.fromkeys(item.run_ids()):
+                    out.setdefault(rid, []).append(f"{kind} {name}")
         return out
 
     def root(self, rid: str) -> str:
@@ -224,6 +266,7 @@ class _Expander:
         self.models, self.model_src = self._expand_models()
         self.runs: Dict[str, Run] = {}
         self.trains: Dict[str, Train] = {}
+        self.absent: Dict[Absent, None] = {}  # ordered set
         self._model_cache: Dict[str, Tuple[str, Dict[str, Any], Optional[str], Optional[str]]] = {}
 
     # ------------------------------------------------------------------ helpers
@@ -279,11 +322,13 @@ class _Expander:
         for i, s in enumerate(specs):
             sp = ("datasets", alias, i) if isinstance(raw, list) else ("datasets", alias)
             s = self._spec(sp, s)
-            req = s.get("requires")
-            if req is not None and not Path(req).exists():
-                continue
             s.setdefault("variant", "main")
             s.setdefault("label", s["dataset"])
+            req = s.get("requires")
+            if req is not None and not Path(req).exists():
+                owner = f"{str(path[0]).rstrip('s')} {path[1]}" if len(path) > 1 else str(alias)
+                self.absent[Absent(owner, s["variant"], s["label"], str(req))] = None
+                continue
             out.append(s)
         return out
 
@@ -319,8 +364,9 @@ class _Expander:
         self._check_keys(("networks", net), self._mapping(("networks", net), nspec), NETWORK_KEYS, "a network")
         pipeline = self._need(("networks", net), nspec, "pipeline")
         self.pipeline_paths.setdefault(pipeline, ("networks", net, "pipeline"))
-        kwargs = dict(nspec.get("kwargs") or {})
-        ekw = dict(kwargs, **(nspec.get("eval_kwargs") or {}))
+        # a model's own kwargs / eval_kwargs go over its network's (e.g. another guide_mode)
+        kwargs = {**(nspec.get("kwargs") or {}), **(spec.get("kwargs") or {})}
+        ekw = {**kwargs, **(nspec.get("eval_kwargs") or {}), **(spec.get("eval_kwargs") or {})}
         if spec.get("weights"):
             out = (pipeline, ekw, self.subst(str(spec["weights"])), None)
         elif spec.get("train"):
@@ -353,7 +399,8 @@ class _Expander:
         conf: Dict[str, Any] = {
             "model": pipeline, "model_kwargs": kwargs, "dataset": ds["dataset"], "data_root": ds.get("root"),
             "split": ds.get("split"), "dataset_kwargs": dkw, "guide": guide,
-            "density": t.get("density"), "k": float(self.defaults.get("k", 10.0)),
+            "density": t.get("density"), **({"guidance": t["guidance"]} if "guidance" in t else {}),
+            "k": float(self.defaults.get("k", 10.0)),
             "c": float(self.defaults.get("c", 1.0)), "seed": int(self.defaults.get("seed", 0)),
         }
         for k, v in recipe.items():
@@ -380,7 +427,8 @@ class _Expander:
         conf.update({"dataset": spec["dataset"], "data_root": spec.get("root"), "split": spec.get("split"),
                      "scenes": spec.get("scenes"), "dataset_kwargs": dict(spec.get("kwargs") or {})})
         conf.update({k: spec[k] for k in SPEC_RUN_KEYS if k in spec})
-        conf.update({"model": pipeline, "model_kwargs": kwargs, "weights": weights, "guide": guide})
+        conf.update({"model": pipeline, "model_kwargs": kwargs, "weights": weights, "guide": guide,
+                     "weights_id": f"train:{needs}" if needs else None})
         if fusion is not None:
             # the fusion baseline wraps the (unguided) network and takes the hints itself
             fkw = {k: v for k, v in fusion.items() if k not in ("name", "requires")}
@@ -532,7 +580,7 @@ def expand(
     figs_raw = ex._mapping(("figures",), cfg.data.get("figures") or {})
     figures = {n: ex.figure(n, f) for n, f in figs_raw.items()}
     return Matrix(profile, cfg.path, Path(results_dir), tables, figures, ex.runs, ex.trains,
-                  {"dataset": ex.spec_paths, "model": ex.pipeline_paths})
+                  {"dataset": ex.spec_paths, "model": ex.pipeline_paths}, list(ex.absent))
 
 
 def check_names(cfg: Config, matrix: Matrix) -> None:
@@ -562,8 +610,13 @@ def load_matrix(
     check: bool = False,
 ) -> Matrix:
     """Load experiments.yaml (``config`` or the default), apply ``profile``, expand; ``check`` also
-    verifies that every dataset and pipeline name is registered."""
+    verifies that every dataset and pipeline name is registered. A ``data_root_override`` (``--data-root``)
+    that is not a folder is an error, not a matrix whose real-data runs all drop out."""
     from .config import load_config, with_profile
+
+    if data_root_override is not None and not Path(data_root_override).expanduser().is_dir():
+        raise GStereoError(f"--data-root {data_root_override}: no such folder (it should hold the datasets, "
+                           "e.g. kitti2015/, middlebury2014/, as the profile's paths expect)")
 
     raw = load_config(config)
     cfg, name = with_profile(raw, profile)

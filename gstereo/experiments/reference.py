@@ -48,13 +48,17 @@ def yaml_rows(table: Mapping[str, Any]) -> List[List[float]]:
     if table.get("kind") == "grid":
         groups = table["groups"]
         return [sum((list(g["ref"][i]) for g in groups), []) for i in range(len(groups[0]["ref"]))]
-    return [list(r["ref"]) for b in table["blocks"] for r in b["rows"]]
+    return [list(r.get("ref") or []) for b in table["blocks"] for r in b["rows"]]
 
 
 def compare(tables: Mapping[str, Mapping[str, Any]], tex: str) -> List[str]:
-    """Every cell where a YAML table's ``ref`` differs from the paper (empty list = all equal)."""
+    """Every cell where a YAML table's ``ref`` differs from the paper (empty list = all equal).
+
+    Tables marked ``paper: false`` (beyond the paper) are not compared."""
     problems: List[str] = []
     for name, t in tables.items():
+        if t.get("paper", True) is False:
+            continue
         paper = [vals for _, vals in tex_rows(tex, t["label"])]
         ours = yaml_rows(t)
         if len(paper) != len(ours):

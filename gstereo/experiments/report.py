@@ -1,30 +1,52 @@
 """Render run records as the paper's tables: the paper's value, ours and the difference, side by side.
 
-The report only reads records (``results/<run id>.json``); the matrix says which record fills which
-cell. Markdown for the terminal and READMEs; LaTeX with booktabs, best per column in bold within
-each group of rows, as the paper bolds them. All metrics here are errors: lower is better (↓).
+The report only reads records (``results/<run id>.json``), collated through the DataFrame of
+:func:`gstereo.results.frame` (one row per run and region); the matrix says which run fills which
+cell (:func:`table_frame`). Formats: ``markdown`` and ``latex`` (booktabs, best per column in bold
+within each group of rows, as the paper bolds them) print the paper's tables; ``csv`` and ``json``
+write the frame itself. All metrics here are errors: lower is better (↓).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
+
+import pandas as pd
 
 from ..errors import GStereoError
+from ..results import frame
 from .matrix import Matrix, Table, split_key
 
-Records = Mapping[str, Mapping[str, Any]]
+Records = Union[Mapping[str, Mapping[str, Any]], pd.DataFrame]  # id -> record, or a results frame
+Lookup = Callable[[Optional[str], str], Optional[float]]
 MISSING = "—"
+FORMATS = ("csv", "json", "markdown", "latex")
+TABLE_FORMATS = ("markdown", "latex")
 
 
-def metric_value(record: Optional[Mapping[str, Any]], key: str) -> Optional[float]:
-    """``bad2`` -> the All-region metric; ``nog.bad2`` -> region ``nog``. None when absent."""
-    if record is None:
-        return None
-    region, m = split_key(key)
-    src = record.get("regions", {}).get(region, {}) if region else record.get("metrics", {})
-    v = src.get(m)
-    return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
+def check_format(fmt: str, allowed: Sequence[str] = FORMATS, option: str = "--format") -> str:
+    """``fmt`` when it is one of ``allowed``, else a GStereoError naming them."""
+    if fmt not in allowed:
+        raise GStereoError(f"{option} must be one of {', '.join(allowed)}; got {fmt!r}")
+    return fmt
+
+
+def lookup(records: Records) -> Lookup:
+    """``value(run_id, key)`` over the results frame of ``records``: ``bad2`` -> the All region,
+    ``nog.bad2`` -> region ``nog``; None when the run, region or metric is absent or NaN."""
+    df = records if isinstance(records, pd.DataFrame) else frame(records.values())
+    table = df.set_index(["run_id", "region"])
+    table = table[~table.index.duplicated()]
+
+    def value(rid: Optional[str], key: str) -> Optional[float]:
+        region, m = split_key(key)
+        if rid is None or m not in table.columns or (rid, region or "all") not in table.index:
+            return None
+        v = table.at[(rid, region or "all"), m]
+        return None if v is None or pd.isna(v) else float(v)
+
+    return value
 
 
 def _decimals(values: Iterable[Optional[float]]) -> int:
@@ -56,23 +78,41 @@ def _escape(s: str) -> str:
     return s.replace(">", "$>$").replace("<", "$<$")
 
 
+def table_frame(table: Table, records: Records, variant: str) -> pd.DataFrame:
+    """The cells of a ``rows`` table for one variant: index (``block``, ``row``), columns
+    (metric key, ``paper`` | ``ours`` | ``delta`` | ``best_paper`` | ``best_ours``); ``best_*`` is the
+    column minimum within the row's block where the paper bolds that block, else NaN."""
+    value = lookup(records)
+    index = pd.MultiIndex.from_arrays([[r.block for r in table.rows], [r.name for r in table.rows]],
+                                      names=["block", "row"])
+    data: Dict[Tuple[str, str], List[Optional[float]]] = {}
+    for j, (key, _) in enumerate(table.columns):
+        data[(key, "paper")] = [r.ref[j] if r.ref else None for r in table.rows]
+        data[(key, "ours")] = [value(r.runs.get(variant), key) for r in table.rows]
+    df = pd.DataFrame(data, index=index, columns=pd.MultiIndex.from_tuples(list(data)), dtype="float64")
+    bold = pd.Series([table.blocks[b].bold for b in index.get_level_values("block")], index=index)
+    for key, _ in table.columns:
+        df[(key, "delta")] = df[(key, "ours")] - df[(key, "paper")]
+        for part in ("paper", "ours"):
+            df[(key, f"best_{part}")] = df[(key, part)].groupby(level="block").transform("min").where(bold)
+    return df
+
+
 def _rows_table(table: Table, records: Records, variant: str) -> Dict[str, Any]:
-    """The cells of a ``rows`` table: per row the name, flags and (paper, ours) per column."""
+    """Per row of a ``rows`` table: the row, and (paper, ours, best paper, best ours) per column."""
     dec = _decimals(v for r in table.rows for v in r.ref)
+    df = table_frame(table, records, variant)
     lines = []
-    for row in table.rows:
-        rec = records.get(row.runs.get(variant, ""))
-        ours = [metric_value(rec, key) for key, _ in table.columns]
-        paper = list(row.ref) or [None] * len(table.columns)
-        lines.append({"row": row, "ours": ours, "paper": paper})
-    # best per column within each block that the paper bolds
-    best: Dict[Tuple[int, int, str], Optional[float]] = {}
-    for j in range(len(table.columns)):
-        for b, blk in enumerate(table.blocks):
-            grp = [ln for ln in lines if ln["row"].block == b] if blk.bold else []
-            best[(b, j, "ours")] = _best([ln["ours"][j] for ln in grp])
-            best[(b, j, "paper")] = _best([ln["paper"][j] for ln in grp])
-    return {"dec": dec, "lines": lines, "best": best}
+    for i, row in enumerate(table.rows):
+        cells = []
+        for key, _ in table.columns:
+            cells.append(tuple(_none(df[(key, part)].iloc[i]) for part in ("paper", "ours", "best_paper", "best_ours")))
+        lines.append({"row": row, "cells": cells})
+    return {"dec": dec, "lines": lines}
+
+
+def _none(v: Any) -> Optional[float]:
+    return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
 
 
 def _is_best(v: Optional[float], b: Optional[float], dec: int) -> bool:
@@ -99,14 +139,10 @@ def markdown_table(table: Table, records: Records, variant: str, profile: str = 
             out.append("| " + " | ".join([f"*{blk.name}*"] + [""] * (len(head) - 1)) + " |")
         last_block = row.block
         cells = [row.name] + ["✓" if f else "" for f in (row.flags or [0] * len(table.flags))]
-        for j in range(len(table.columns)):
-            p, o = ln["paper"][j], ln["ours"][j]
+        for p, o, bp, bo in ln["cells"]:
             ps, os_ = _fmt(p, dec), _fmt(o, dec)
-            if _is_best(p, t["best"][(row.block, j, "paper")], dec):
-                ps = f"**{ps}**"
-            if _is_best(o, t["best"][(row.block, j, "ours")], dec):
-                os_ = f"**{os_}**"
-            cells += [ps, os_, _delta(o, p, dec)]
+            cells += [f"**{ps}**" if _is_best(p, bp, dec) else ps, f"**{os_}**" if _is_best(o, bo, dec) else os_,
+                      _delta(o, p, dec)]
         out.append("| " + " | ".join(cells) + " |")
     out += _labels_note(table, variant)
     return "\n".join(out) + "\n"
@@ -139,13 +175,14 @@ def _labels_note(table: Table, variant: str) -> List[str]:
 
 def _grid_cells(table: Table, records: Records, variant: str):
     dec = _decimals(v for g in table.groups for line in g.ref for v in line)
+    value = lookup(records)
     out = []
     for g in table.groups:
         ids = g.runs.get(variant)
-        ours = [[metric_value(records.get(i), table.metric) for i in line] for line in ids] if ids else \
+        ours = [[value(i, table.metric) for i in line] for line in ids] if ids else \
             [[None] * len(table.grid_cols[1]) for _ in table.grid_rows[1]]
         paper = g.ref or [[None] * len(table.grid_cols[1]) for _ in table.grid_rows[1]]
-        base = metric_value(records.get(g.baseline.get(variant, "")), table.metric)
+        base = value(g.baseline.get(variant), table.metric)
         out.append({"group": g, "ours": ours, "paper": paper, "base": base,
                     "best_ours": _best([v for line in ours for v in line]),
                     "best_paper": _best([v for line in paper for v in line])})
@@ -216,11 +253,8 @@ def _latex_rows(table: Table, records: Records, variant: str) -> List[str]:
             out.append(f"\\multicolumn{{{1 + nf + 3 * nc}}}{{l}}{{\\emph{{{_escape(blk.name)}}}}} \\\\")
         last_block = row.block
         cells = [_escape(row.name)] + ["\\checkmark" if f else "" for f in (row.flags or [0] * nf)]
-        for j in range(nc):
-            p, o = ln["paper"][j], ln["ours"][j]
-            cells += [_b(_fmt(p, dec), _is_best(p, t["best"][(row.block, j, "paper")], dec)),
-                      _b(_fmt(o, dec), _is_best(o, t["best"][(row.block, j, "ours")], dec)),
-                      _delta(o, p, dec)]
+        for p, o, bp, bo in ln["cells"]:
+            cells += [_b(_fmt(p, dec), _is_best(p, bp, dec)), _b(_fmt(o, dec), _is_best(o, bo, dec)), _delta(o, p, dec)]
         out.append(" & ".join(c.replace(MISSING, "--") for c in cells) + " \\\\")
     out += ["\\bottomrule", "\\end{tabular}"]
     return out
@@ -262,8 +296,8 @@ def render(matrix: Matrix, records: Records, fmt: str = "markdown", tables: Opti
         if n not in known:
             raise GStereoError(f"unknown table {n!r}; known: {', '.join(known)}, all")
     names = [n for n in names if n in matrix.tables]  # figures are PNGs (plots.save_plots)
-    if fmt not in ("markdown", "latex"):
-        raise GStereoError(f"format must be markdown or latex, got {fmt!r}")
+    check_format(fmt, TABLE_FORMATS, "format")
+    records = records if isinstance(records, pd.DataFrame) else frame(records.values())
     one = markdown_table if fmt == "markdown" else latex_table
     parts = [] if fmt == "markdown" else ["% gstereo report: needs \\usepackage{booktabs,amssymb}\n"]
     for n in names:
@@ -274,30 +308,53 @@ def render(matrix: Matrix, records: Records, fmt: str = "markdown", tables: Opti
 
 
 GENERIC_COLUMNS = ("bad0.5", "bad1", "bad2", "bad3", "bad4", "bad5", "avg", "d1")
+GENERIC_RUN = ("run_id", "dataset", "split", "model", "guide", "k", "c", "density", "hints", "pairs")
 
 
-def generic_table(records: Iterable[Mapping[str, Any]], fmt: str = "markdown") -> str:
-    """Every record as one row: id, dataset, split, model, guide, k, c, density, hints, metrics."""
-    recs = sorted(records, key=lambda r: (r["config"].get("dataset", ""), r["config"].get("model", ""), r["id"]))
-    metrics = [m for m in GENERIC_COLUMNS if any(r["metrics"].get(m) is not None for r in recs)]
-    head = ["id", "dataset", "split", "model", "guide", "k", "c", "density", "hints", "pairs"] + metrics
-    rows = []
-    for r in recs:
-        c = r["config"]
-        rows.append([r["id"], str(c.get("dataset")), str(c.get("split") or ""), str(c.get("model")),
-                     str(c.get("guide")), f"{c.get('k', 0):g}", f"{c.get('c', 0):g}",
-                     "" if c.get("density") is None else f"{c['density']:g}", str(c.get("hints") or ""),
-                     str(r.get("dataset", {}).get("pairs", ""))]
-                    + [_fmt(metric_value(r, m), 3) for m in metrics])
+def records_frame(records: Records) -> pd.DataFrame:
+    """The All region of every run, one row each: :data:`GENERIC_RUN` then the metrics any run has
+    (of :data:`GENERIC_COLUMNS`), sorted by dataset, model and id."""
+    df = records if isinstance(records, pd.DataFrame) else frame(records)
+    df = df[df["region"] == "all"]
+    metrics = [m for m in GENERIC_COLUMNS if m in df.columns and df[m].notna().any()]
+    return df[list(GENERIC_RUN) + metrics].sort_values(["dataset", "model", "run_id"], key=lambda c: c.fillna("").astype(str))
+
+
+def _text(v: Any, metric: bool) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return MISSING if metric else ""
+    if metric:
+        return f"{v:.3f}"
+    return f"{v:g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)
+
+
+def generic_table(records: Records, fmt: str = "markdown") -> str:
+    """Every record as one row: id, dataset, split, model, guide, k, c, density, hints, pairs, metrics."""
+    df = records_frame(records)
+    metrics = [c for c in df.columns if c not in GENERIC_RUN]
+    shown = pd.DataFrame({("id" if c == "run_id" else c): [_text(v, c in metrics) for v in df[c]] for c in df.columns})
     if fmt == "markdown":
-        out = ["### All run records", "", "| " + " | ".join(head) + " |", "|" + "|".join(["---"] * len(head)) + "|"]
-        out += ["| " + " | ".join(row) + " |" for row in rows]
+        out = ["### All run records", "", "| " + " | ".join(shown.columns) + " |", "|" + "|".join(["---"] * shown.shape[1]) + "|"]
+        out += ["| " + " | ".join(row) + " |" for row in shown.itertuples(index=False)]
         return "\n".join(out) + "\n"
-    out = ["\\begin{table}[t]", "\\centering", "\\small", "\\begin{tabular}{" + "l" * 10 + "r" * len(metrics) + "}",
-           "\\toprule", " & ".join(_escape(h) for h in head) + " \\\\", "\\midrule"]
-    out += [" & ".join(_escape(x).replace(MISSING, "--") for x in row) + " \\\\" for row in rows]
-    out += ["\\bottomrule", "\\end{tabular}", "\\caption{All run records}", "\\end{table}"]
-    return "\n".join(out) + "\n"
+    shown = shown.replace(MISSING, "--")
+    body = shown.style.hide(axis="index").format_index(_escape, axis=1).format(_escape).to_latex(
+        column_format="l" * len(GENERIC_RUN) + "r" * len(metrics), hrules=True)
+    return "\n".join(["\\begin{table}[t]", "\\centering", "\\small", body.rstrip("\n"),
+                      "\\caption{All run records}", "\\end{table}"]) + "\n"
+
+
+def report(matrix: Matrix, records: pd.DataFrame, fmt: str = "markdown", tables: Optional[Sequence[str]] = None) -> str:
+    """What ``gstereo report`` prints: ``csv`` / ``json`` the results frame (one row per run and
+    region; only the runs of ``tables`` when given), ``markdown`` / ``latex`` the paper's tables
+    (:func:`render`) and, without ``tables``, every record (:func:`generic_table`)."""
+    check_format(fmt)
+    if fmt in ("csv", "json"):
+        if tables:
+            records = records[records["run_id"].isin(matrix.select(list(tables)))]
+        return records.to_csv(index=False) if fmt == "csv" else records.to_json(orient="records", indent=1) + "\n"
+    text = render(matrix, records, fmt, tables)
+    return text if tables else text + "\n" + generic_table(records, fmt)
 
 
 def kc_grid_text(table: Table, records: Records, variant: str) -> str:

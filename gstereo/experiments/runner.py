@@ -7,22 +7,30 @@
 - ``shard=(i, n)`` keeps the runs of shard ``i``: runs are grouped by the first training of their
   dependency chain (so a checkpoint is made by exactly one shard) and groups are dealt to shards by
   longest-processing-time first; every shard computes the same partition, with no coordination.
+- Runs whose inputs (data roots, weights) are absent are listed up front and left out, as are the
+  evaluation sets whose ``requires:`` path is absent; :func:`plan` prints the whole matrix without
+  running it (``--dry-run``).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from ..errors import GStereoError
 from ..records import atomic_write_text, read_record
 from .matrix import Matrix, Train
+from .progress import JobProgress
+
+if TYPE_CHECKING:  # the trainer's progress callback; importing it at run time would load torch
+    from ..training.loop import StepFn
 
 RunFn = Callable[[Dict[str, Any], Path], Dict[str, Any]]
-TrainFn = Callable[[Dict[str, Any]], Any]
+TrainFn = Callable[[Dict[str, Any], Optional["StepFn"]], Any]  # (TrainConfig kwargs, on_step) -> checkpoint
 TRAIN_COST = 50  # a training weighs this many evaluation runs when balancing shards
 DONE = "done.json"
 
@@ -78,10 +86,11 @@ def default_run(config: Dict[str, Any], results_dir: Path) -> Dict[str, Any]:
     return run_split(RunConfig(**config), results_dir=results_dir, progress=False)
 
 
-def default_train(config: Dict[str, Any]) -> Any:
+def default_train(config: Dict[str, Any], on_step: Optional["StepFn"] = None) -> Any:
+    """The real trainer; its steps go to ``on_step`` (the job's display) instead of a bar of its own."""
     from ..training.loop import TrainConfig, train
 
-    return train(TrainConfig(**dict(config, progress=False)))
+    return train(TrainConfig(**dict(config, progress=on_step is None)), on_step=on_step)
 
 
 @dataclass
@@ -92,11 +101,13 @@ class Summary:
     skipped: List[str] = field(default_factory=list)
     failed: Dict[str, str] = field(default_factory=dict)  # run or training id -> message
     trained: List[str] = field(default_factory=list)
+    absent: Dict[str, List[str]] = field(default_factory=dict)  # run id -> its inputs absent here (not run)
     seconds: float = 0.0
 
     def line(self) -> str:
+        gone = f", {len(self.absent)} left out (inputs absent)" if self.absent else ""
         return (f"{len(self.ran)} run, {len(self.skipped)} already done, {len(self.trained)} trained, "
-                f"{len(self.failed)} failed, {self.seconds:.0f} s")
+                f"{len(self.failed)} failed{gone}, {self.seconds:.0f} s")
 
 
 def execute(
@@ -105,14 +116,17 @@ def execute(
     run_fn: Optional[RunFn] = None,
     train_fn: Optional[TrainFn] = None,
     log: Callable[[str], None] = lambda s: None,
+    display: Optional[JobProgress] = None,
 ) -> Summary:
     """Run ``run_ids`` (training their models first), skipping every finished run and training.
 
     A run or training that fails with a user error (missing data, unknown name) is reported in
     ``Summary.failed`` and the others go on; runs that need a failed training are not attempted.
+    ``display`` gets every event (and the log lines) when given.
     """
     run_fn = run_fn or default_run
     train_fn = train_fn or default_train
+    say = display.log if display is not None else log
     results = matrix.results_dir
     out = Summary()
     t0 = time.perf_counter()
@@ -130,22 +144,30 @@ def execute(
             continue
         try:
             for tid in chain:
-                _train(matrix.trains[tid], train_fn, out, log)
+                _train(matrix.trains[tid], train_fn, out, say, display)
         except GStereoError as e:
             out.failed[tid] = str(e)
             out.failed[rid] = f"needs training {tid}, which failed"
-            log(f"training {tid} ({matrix.trains[tid].model}) failed: {e}")
+            say(f"training {tid} ({matrix.trains[tid].model}) failed: {e}")
             continue
         cfg = matrix.runs[rid].config
         guide = f"guide k={cfg.get('k', 10):g} c={cfg.get('c', 1):g}" if cfg["guide"] == "test" else "no guide"
-        log(f"[{n}/{total}] run {rid}: {cfg['model']} on {cfg['dataset']} {cfg.get('split') or ''}, {guide}, "
-            f"hints {cfg.get('hints')} {cfg.get('density')}")
+        text = (f"[{n}/{total}] run {rid}: {cfg['model']} on {cfg['dataset']} {cfg.get('split') or ''}, {guide}, "
+                f"hints {cfg.get('hints')} {cfg.get('density')}")
+        if display is not None:
+            display.start_run(rid, text, f"run {rid} ({cfg['model']}, {cfg['dataset']}, {guide})")
+        else:
+            log(text)
+        t_run = time.perf_counter()
         try:
             rec = run_fn(cfg, results)
         except GStereoError as e:
             out.failed[rid] = str(e)
-            log(f"run {rid} failed: {e}")
+            say(f"run {rid} failed: {e}")
             continue
+        finally:
+            if display is not None:
+                display.end_run(rid, time.perf_counter() - t_run)
         if rec.get("id") != rid:
             raise GStereoError(f"run {rid} wrote a record with id {rec.get('id')!r}: the run id is not stable")
         out.ran.append(rid)
@@ -153,19 +175,88 @@ def execute(
     return out
 
 
-def _train(job: Train, train_fn: TrainFn, out: Summary, log: Callable[[str], None]) -> None:
+def _train(job: Train, train_fn: TrainFn, out: Summary, log: Callable[[str], None],
+           display: Optional[JobProgress] = None) -> None:
     if train_done(job):
         return
-    log(f"training {job.id}: {job.model} ({job.config['model']}, guide={job.config['guide']}, "
-        f"recipe {job.config.get('recipe')}, on {job.config['dataset']})")
+    text = (f"training {job.id}: {job.model} ({job.config['model']}, guide={job.config['guide']}, "
+            f"recipe {job.config.get('recipe')}, on {job.config['dataset']})")
+    if display is not None:
+        display.start_train(job.id, text, f"training {job.model} ({job.config['model']})")
+    else:
+        log(text)
     t0 = time.perf_counter()
-    path = Path(str(train_fn(job.config)))
+    try:
+        path = Path(str(train_fn(job.config, display.on_step if display is not None else None)))
+    finally:
+        if display is not None:
+            display.end_train(job.id)
     if path.resolve() != Path(job.checkpoint).resolve():
         raise GStereoError(f"training {job.id} wrote {path}, expected {job.checkpoint}")
     atomic_write_text(Path(job.config["out"]) / DONE, json.dumps(
         {"id": job.id, "model": job.model, "config": job.config, "seconds": time.perf_counter() - t0},
         indent=1, default=str) + "\n")
     out.trained.append(job.id)
+
+
+def train_length(config: Dict[str, Any]) -> str:
+    """``"steps 250"`` / ``"epochs 300"``: the training's length (its own, else its recipe's)."""
+    from ..training.recipes import get_recipe
+
+    for k in ("steps", "epochs"):
+        if config.get(k):
+            return f"{k} {config[k]}"
+    r = get_recipe(config.get("recipe") or "cpu-tiny")
+    return f"steps {r.steps}" if r.steps else f"epochs {r.epochs}"
+
+
+def absent_report(matrix: Matrix, run_ids: Sequence[str]) -> Tuple[List[str], Dict[str, List[str]]]:
+    """Lines naming what is left out because its data is absent here, and run id -> missing paths.
+
+    One line per evaluation set dropped by ``requires:`` and one per table / figure whose runs need
+    a path that does not exist (with the paths), e.g. ``skipped table kitti15, variant real (KITTI
+    2015, 2 real frames): ../shared/data/kitti2015 not found``.
+    """
+    lines = [f"skipped {a.owner}, variant {a.variant} ({a.label}): {a.path} not found" for a in matrix.absent]
+    missing = {rid: m for rid in run_ids if (m := matrix.missing(rid))}
+    owners = matrix.owners()
+    by_owner: Dict[str, Tuple[int, Dict[str, None]]] = {}
+    for rid, paths in missing.items():
+        for o in owners.get(rid, ["(no table)"]):
+            n, ps = by_owner.get(o, (0, {}))
+            by_owner[o] = (n + 1, {**ps, **dict.fromkeys(paths)})
+    lines += [f"skipped {n} run(s) of {o}: {', '.join(ps)} not found" for o, (n, ps) in by_owner.items()]
+    return lines, missing
+
+
+def plan(matrix: Matrix, tables: Sequence[str] = ("all",), shard: Tuple[int, int] = (0, 1)) -> List[str]:
+    """The job without running it: every training (dependencies first) and every run of this shard,
+    with its inputs, whether each exists here, and whether it is already done."""
+    ids = shard_runs(matrix, matrix.select(list(tables)), shard)
+    trains = matrix.trains_for(ids)
+    ok = lambda p: "ok" if Path(p).exists() else "ABSENT"  # noqa: E731
+    lines = [f"profile {matrix.profile}: {len(ids)} runs and {len(trains)} trainings in {', '.join(tables)} "
+             f"(shard {shard[0]}/{shard[1]}), results in {matrix.results_dir}"]
+    lines += [f"  skipped {a.owner}, variant {a.variant} ({a.label}): {a.path} not found" for a in matrix.absent]
+    lines.append("trainings (dependencies first):")
+    for i, tid in enumerate(trains, 1):
+        t, c = matrix.trains[tid], matrix.trains[tid].config
+        length = train_length(c)
+        src = f"init <- training {t.needs}" if t.needs else (f"init {c['init']} [{ok(c['init'])}]" if c.get("init") else "from scratch")
+        data = f"{c['data_root']} [{ok(c['data_root'])}]" if c.get("data_root") else "no data root (procedural)"
+        lines.append(f"  [{i}/{len(trains)}] {tid} {t.model}: {c['model']}, guide {c['guide']}, recipe {c.get('recipe')} "
+                     f"({length}), on {c['dataset']} {c.get('split') or ''}: {data}; {src}"
+                     + ("; done" if train_done(t) else ""))
+    lines.append("runs:")
+    owners = matrix.owners()
+    for i, rid in enumerate(ids, 1):
+        c, r = matrix.runs[rid].config, matrix.runs[rid]
+        ins = "; ".join(f"{what} {p} [{ok(p)}]" for what, p in matrix.inputs(rid)) or "procedural data"
+        w = f", weights <- training {r.needs}" if r.needs else ""
+        guide = f"guide k={c.get('k', 10):g} c={c.get('c', 1):g}" if c["guide"] == "test" else "no guide"
+        lines.append(f"  [{i}/{len(ids)}] {rid} ({', '.join(owners.get(rid, []))}): {c['model']} on {c['dataset']} "
+                     f"{c.get('split') or ''}, {guide}{w}; {ins}" + ("; done" if record_done(matrix.results_dir, rid) else ""))
+    return lines
 
 
 def reproduce(
@@ -175,12 +266,57 @@ def reproduce(
     run_fn: Optional[RunFn] = None,
     train_fn: Optional[TrainFn] = None,
     log: Callable[[str], None] = lambda s: None,
+    progress: bool = False,
+    jobs: Optional[int] = 1,
+    threads: Optional[int] = None,
 ) -> Summary:
-    """Run this shard's part of the selected tables (``all``: every table and figure)."""
+    """Run this shard's part of the selected tables (``all``: every table and figure).
+
+    What is left out because its data is absent is logged first; ``progress`` shows the whole job
+    (runs, trainings, the current step, elapsed, ETA) on stderr. ``jobs`` > 1 runs it on that many
+    worker processes of ``threads`` torch threads (:mod:`gstereo.experiments.parallel`; ``None``:
+    its :func:`~gstereo.experiments.parallel.default_jobs`).
+    """
+    from .parallel import default_jobs, execute_parallel
+
     ids = matrix.select(list(tables))
     mine = shard_runs(matrix, ids, shard)
-    trains = matrix.trains_for(mine)
+    lines, missing = absent_report(matrix, mine)
+    todo = [r for r in mine if r not in missing]
+    trains = matrix.trains_for(todo)
     log(f"profile {matrix.profile}: {len(ids)} runs in {', '.join(tables)}; shard {shard[0]}/{shard[1]} has "
         f"{len(mine)} runs ({sum(record_done(matrix.results_dir, r) for r in mine)} done) and {len(trains)} "
         f"trainings ({sum(train_done(matrix.trains[t]) for t in trains)} done)")
-    return execute(matrix, mine, run_fn, train_fn, log)
+    for line in lines:
+        log(line)
+    pending = [matrix.trains[t] for t in trains if not train_done(matrix.trains[t])]
+    if pending:
+        log(f"trains {len(pending)} network(s) first (not done under {matrix.results_dir}): "
+            + ", ".join(f"{t.model} ({t.config['model']}, {train_length(t.config)})" for t in pending))
+    if jobs is None:
+        jobs = default_jobs(matrix, todo)
+    if jobs > 1:
+        log(f"{jobs} worker processes, {threads or max(1, (os.cpu_count() or 1) // jobs)} torch thread(s) each")
+    display = None
+    if progress:
+        runs_left = {r: matrix.runs[r].config["model"] for r in todo if not record_done(matrix.results_dir, r)}
+        trains_left = {}
+        for t in trains:
+            c = matrix.trains[t].config
+            if not train_done(matrix.trains[t]):
+                kind, n = train_length(c).split()
+                trains_left[t] = (c["model"], c["guide"], int(n) if kind == "steps" else None)
+        display = JobProgress(runs_left, trains_left, workers=jobs)
+
+    def go() -> Summary:
+        if jobs > 1:
+            return execute_parallel(matrix, todo, jobs, threads, run_fn, train_fn, log, display)
+        return execute(matrix, todo, run_fn, train_fn, log, display)
+
+    if display is None:
+        out = go()
+    else:
+        with display:
+            out = go()
+    out.absent = missing
+    return out

@@ -1,7 +1,7 @@
 """Stereo networks, created by name with a size preset (timm-style registry).
 
 ``create_model("psmnet")``, ``create_model("psmnet-tiny", maxdisp=96)``, ``list_models("psmnet*")``.
-Each model module (psmnet, iresnet, mccnn) registers its variants into :data:`MODELS` on import
+Each model module (psmnet, iresnet, mccnn, raft_stereo) registers its variants into :data:`MODELS` on import
 and keeps a ``default_cfgs`` dict beside them; every model has ``.cfg`` and the shared forward
 ``(left, right, hints=None, valid=None, k=10.0, c=1.0)`` of :class:`~gstereo.networks.base.StereoNet`.
 
@@ -21,7 +21,7 @@ from ..registry import Registry
 
 MODELS = Registry("network")
 
-_MODULES = ("psmnet", "iresnet", "mccnn")
+_MODULES = ("psmnet", "iresnet", "mccnn", "raft_stereo")
 
 
 def _import_all() -> None:

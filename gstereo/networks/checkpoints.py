@@ -6,6 +6,12 @@ under ``state_dict`` / ``model``, keys with or without the ``module.`` prefix of
 Loading is then strict: any other missing or unexpected key, or a shape mismatch, is a
 :class:`~gstereo.errors.GStereoError` naming a few of them.
 
+A checkpoint never runs code: files are read with ``torch.load(weights_only=True)``, which besides
+tensors and containers accepts only :data:`SAFE_GLOBALS` (numpy scalars and arrays: the losses of
+old official PSMNet ``.tar`` files, the RNG states of gstereo's own). A file that needs anything
+else is refused with an error, unless loaded inside :func:`trust_weights` (``--trust-weights``),
+which unpickles it fully after a warning.
+
 gstereo's own file (:func:`save_checkpoint`) is a dict ``{"format", "state_dict", "cfg", ...}``
 written to a temporary file and moved into place, so an interrupted save never leaves half a file;
 training adds its own entries (optimizer, epoch, ...) as keyword arguments and reads them back
@@ -14,11 +20,17 @@ with :func:`load_state`.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import hashlib
 import os
 import pickle
+import re
+import warnings
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Union
+from typing import Any, Dict, Iterator, List, Mapping, Optional, Union
+
+import numpy as np
 
 import torch
 import torch.nn as nn
@@ -48,25 +60,69 @@ def _where_from(model: Optional[nn.Module]) -> str:
     return f"official {cfg.get('name', 'model')} weights ({names}) come from {cfg.get('source', 'the authors')}"
 
 
-def load_state(path: PathLike, model: Optional[nn.Module] = None) -> Dict[str, Any]:
+def _numpy_globals() -> List[Any]:
+    """numpy's pickle entry points under their current and their numpy 1.x module names."""
+    core = getattr(np, "_core", None) or np.core
+    dtypes = getattr(np, "dtypes", None)  # numpy >= 1.25: one class per dtype (np.dtype("u4") is a UInt32DType)
+    out: List[Any] = [np.ndarray, np.dtype] + [getattr(dtypes, n) for n in dir(dtypes) if n.endswith("DType")]
+    for name in ("_reconstruct", "scalar"):
+        fn = getattr(core.multiarray, name)
+        out += [fn] + [(fn, f"{mod}.multiarray.{name}") for mod in ("numpy.core", "numpy._core")]
+    return out
+
+
+SAFE_GLOBALS = _numpy_globals()
+torch.serialization.add_safe_globals(SAFE_GLOBALS)
+_TRUST: contextvars.ContextVar[bool] = contextvars.ContextVar("gstereo_trust_weights", default=False)
+
+
+@contextlib.contextmanager
+def trust_weights(enabled: bool = True) -> Iterator[None]:
+    """Inside this block, checkpoints that need more than :data:`SAFE_GLOBALS` are unpickled fully
+    (with a warning): arbitrary code in them runs. Only for files whose source you trust."""
+    token = _TRUST.set(bool(enabled))
+    try:
+        yield
+    finally:
+        _TRUST.reset(token)
+
+
+def _first_line(e: BaseException) -> str:
+    return (str(e).strip().splitlines() or [type(e).__name__])[0]
+
+
+def load_state(path: PathLike, model: Optional[nn.Module] = None, trust: Optional[bool] = None) -> Dict[str, Any]:
     """Read a checkpoint file onto the CPU; ``model`` only makes the missing-file message precise.
 
-    Uses ``torch.load(weights_only=True)``; files that need full unpickling (old official
-    checkpoints holding non-tensor objects) are read with ``weights_only=False``, so load
-    only files you trust.
+    Uses ``torch.load(weights_only=True)`` (tensors, containers, :data:`SAFE_GLOBALS`). A file that
+    needs other globals is a :class:`GStereoError` naming the first one, unless ``trust`` (default:
+    inside :func:`trust_weights`), which warns and unpickles it fully.
     """
     p = Path(path).expanduser()
     if not p.is_file():
         raise GStereoError(f"checkpoint not found: {p}; {_where_from(model)}")
+    if p.stat().st_size == 0:
+        raise GStereoError(f"cannot read checkpoint {p}: the file is empty")
+    trust = _TRUST.get() if trust is None else trust
     try:
         obj = torch.load(p, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError:
+    except pickle.UnpicklingError as e:
+        if not trust:
+            m = re.search(r"GLOBAL (\S+) (?:was not an allowed global|whose module)|but got <class '([^']+)'>", str(e))
+            if m is None:  # not a pickle the weights-only reader understands: corrupt or foreign
+                detail = str(e).split("WeightsUnpickler error:")[-1]
+                raise GStereoError(f"cannot read checkpoint {p}: not a PyTorch checkpoint ({_first_line(detail)})") from None
+            raise GStereoError(
+                f"checkpoint {p} holds a Python object ({m.group(1) or m.group(2)}) besides weights and was not "
+                "unpickled (that could run code); if you trust its source, pass --trust-weights"
+            ) from None
+        warnings.warn(f"--trust-weights: fully unpickling {p}; any code it holds runs now")
         try:
             obj = torch.load(p, map_location="cpu", weights_only=False)
-        except Exception as e:  # corrupt or not a torch file
-            raise GStereoError(f"cannot read checkpoint {p}: {str(e).splitlines()[0]}") from None
+        except Exception as e2:  # corrupt or not a torch file
+            raise GStereoError(f"cannot read checkpoint {p}: {_first_line(e2)}") from None
     except Exception as e:
-        raise GStereoError(f"cannot read checkpoint {p}: {str(e).splitlines()[0]}") from None
+        raise GStereoError(f"cannot read checkpoint {p}: not a PyTorch checkpoint ({type(e).__name__}: {_first_line(e)})") from None
     if not isinstance(obj, Mapping):
         raise GStereoError(f"checkpoint {p} holds a {type(obj).__name__}, not a dict of weights")
     return dict(obj)
@@ -126,6 +182,10 @@ def load_checkpoint(model: nn.Module, path: PathLike, strict: bool = True) -> Di
     saved_cfg = obj.get("cfg") if isinstance(obj.get("cfg"), Mapping) else None
     name = (getattr(model, "cfg", None) or {}).get("name", type(model).__name__)
     origin = f" (saved from {saved_cfg.get('name')!r})" if saved_cfg and saved_cfg.get("name") != name else ""
+    explain = getattr(model, "explain_checkpoint", None)  # a model that knows its sibling variants says which fits
+    why = explain(sd) if callable(explain) and (shapes or (strict and (missing or unexpected))) else None
+    if why:
+        raise GStereoError(f"checkpoint {path} does not fit {name}{origin}: {why}")
     if shapes:
         k = shapes[0]
         raise GStereoError(

@@ -8,18 +8,21 @@ Follows the Caffe original:
 - stem: conv1 7x7/2 (64), conv2 5x5/2 (128), weights shared by both views, LeakyReLU(0.1);
   deconvolutions (4x4/2 and 8x8/4, 32 maps) bring both to full resolution and separate 1x1
   convolutions per view fuse them into the multi-scale shared features (``up_conv1a2a/1b2b``);
-- ``Correlation1D`` of conv2a/conv2b at 1/4 resolution, max displacement 40 (41 channels, one
-  direction: bins 0..40 at 1/4 = 0..160 px at full resolution; mean over channels), no
-  activation, concatenated with conv_redir (1x1, 64);
+- ``Correlation1D`` of conv2a/conv2b at 1/4 resolution, max displacement 40 in both directions
+  (the prototxt sets no ``single_direction``, default 0): 81 channels in Caffe's order, channel c
+  = displacement c - 40 of the right map, so channels 40..0 hold disparities 0..40 at 1/4
+  (0..160 px at full resolution) and channels 41..80 the negative ones; mean over feature
+  channels, no activation, concatenated with conv_redir (1x1, 64). The guided modulation
+  (similarity form) weights only the 41 disparity channels, the 40 others keep weight 1;
 - disparity estimation (multi-scale): conv3 5x5/2 (256) .. conv6_1 (1024, 1/64), predictions at
   1/64 .. 1/1, each decoder level = conv(concat(skip, deconv, learned x2 upsampling of the
   coarser prediction)) without activation; skips conv5_1, conv4_1, conv3_1, conv2a, conv1a and
   the shared features at full resolution;
 - disparity refinement by feature constancy (``zoom_*``): input [F_L, d, |W(F_R, d) - F_L|] at
   full resolution, with the disparity input detached (``propagate_down: false``), ``corr_mini``
-  (Correlation1D, max displacement 20, of a 3x3/16 compression of conv1, 1/2 resolution) joined at
-  1/2, residuals at 1/4, 1/2, 1/1 with learned upsampling, final = max(d + res0, 0); run twice with
-  the same weights at test time (i2);
+  (Correlation1D, max displacement 20 both ways: 41 channels, of a 3x3/16 compression of conv1, 1/2
+  resolution) joined at 1/2, residuals at 1/4, 1/2, 1/1 with learned upsampling, final = max(d + res0, 0);
+  run twice with the same weights at test time (i2);
 - input times 1/255 (gstereo's [0, 1] images are exactly that) minus a per-channel mean;
   L1 losses; Adam lr 4e-5 halved at 80k/130k iterations, wd 4e-4, crops 350x694 (``cfg["train"]``).
 
@@ -29,7 +32,9 @@ and rescales the output, here they are zero-padded at the bottom/right and cropp
 disparities are positive (Caffe warps with negative flow, hence its NegReLU); one refinement
 iteration in training, with 1/4 and 1/2 training targets ``pool(d) + res`` and our loss weights
 ``cfg["loss_weights"]`` (DES 1/64..1/2: 0.2 x5, 0.5; DES 1/1: 1.0; DRS 1/4, 1/2: 0.5; final 1.0).
-``width`` scales every channel count: ``iresnet`` 43.1 M parameters, ``iresnet-tiny`` (1/4) 2.75 M.
+``width`` scales every channel count: ``iresnet`` 43.35 M parameters, ``iresnet-tiny`` (1/4) 2.82 M.
+``guide_mode`` (:data:`gstereo.guidance.RESAMPLE_MODES`, default ``nearest``, the paper's) picks how
+hints reach the 1/4-resolution correlation.
 """
 
 from __future__ import annotations
@@ -40,7 +45,9 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from ..guidance import guide
+from ..errors import GStereoError
+from ..registry import check_options
+from ..guidance import RESAMPLE_MODES, guide
 from . import MODELS
 from .base import StereoNet, check_inputs
 
@@ -52,10 +59,12 @@ _LOSS_WEIGHTS = (0.2, 0.2, 0.2, 0.2, 0.2, 0.5, 1.0, 0.5, 0.5, 1.0)
 
 default_cfgs: Dict[str, Dict[str, Any]] = {
     "iresnet": dict(width=1.0, max_disp=192, corr_disp=40, fc_disp=20, corr_stride=4, refine_iters=2,
+                    guide_mode="nearest",
                     multiple=64, pad="bottom_right", mean=None, std=None, input_scale="1/255", mean_subtraction="per image, per channel",
                     loss_weights=_LOSS_WEIGHTS, train=_TRAIN, weights=None, sha256=None,
                     paper="Liang et al., CVPR 2018", source="leonzfa/iResNet (Caffe), re-implemented"),
     "iresnet-tiny": dict(width=0.25, max_disp=192, corr_disp=40, fc_disp=20, corr_stride=4, refine_iters=2,
+                         guide_mode="nearest",
                          multiple=64, pad="bottom_right", mean=None, std=None, input_scale="1/255", mean_subtraction="per image, per channel",
                          loss_weights=_LOSS_WEIGHTS, train=dict(_TRAIN, lr=1e-3, crop=(128, 256)),
                          weights=None, sha256=None,
@@ -73,21 +82,29 @@ def deconv(cin: int, cout: int) -> nn.Sequential:
 
 
 def correlation1d(left: torch.Tensor, right: torch.Tensor, max_disp: int, budget: int = 1 << 24) -> torch.Tensor:
-    """1-D correlation ``C[d, x] = mean_c L[c, x] * R[c, x - d]`` for d = 0..max_disp.
+    """Caffe ``Correlation1D`` (kernel 1, strides 1, pad = max_disp, both directions).
 
-    (B, C, H, W) x 2 -> (B, max_disp + 1, H, W); 0 where x - d < 0 (Caffe's zero padding).
-    Vectorised over d with a strided view of the padded right map, in row blocks of about
-    ``budget`` product elements (bounds the memory at full resolution).
+    ``C[c, x] = mean_ch L[ch, x] * R[ch, x + c - max_disp]`` for c = 0..2 max_disp:
+    (B, C, H, W) x 2 -> (B, 2 max_disp + 1, H, W), 0 where x + c - max_disp is outside the map
+    (Caffe's zero padding). Channel ``max_disp - d`` holds disparity d >= 0 (see
+    :func:`disparity_channels`). Vectorised over c with a strided view of the padded right map, in
+    row blocks of about ``budget`` product elements (bounds the memory at full resolution).
     """
     B, C, H, W = left.shape
-    D = max_disp + 1
-    padded = F.pad(right, (max_disp, 0))  # padded[..., x + max_disp - d] = right[..., x - d]
+    D = 2 * max_disp + 1
+    padded = F.pad(right, (max_disp, max_disp))  # padded[..., x + c] = right[..., x + c - max_disp]
     rows = max(1, budget // max(1, B * C * D * W))
     blocks = []
     for y in range(0, H, rows):
-        shifted = padded[:, :, y : y + rows].unfold(-1, W, 1)  # B x C x h x D x W, bin j = max_disp - d
+        shifted = padded[:, :, y : y + rows].unfold(-1, W, 1)  # B x C x h x D x W, window c starts at c
         blocks.append((left[:, :, y : y + rows].unsqueeze(3) * shifted).mean(dim=1).transpose(1, 2))
-    return torch.cat(blocks, dim=2).flip(1)
+    return torch.cat(blocks, dim=2)
+
+
+def disparity_channels(max_disp: int) -> torch.Tensor:
+    """Disparity (px at the correlation's resolution) of channels 0..max_disp of
+    :func:`correlation1d`: ``max_disp - c``; channels above max_disp are negative disparities."""
+    return torch.arange(max_disp, -1, -1, dtype=torch.float32)
 
 
 def warp(right: torch.Tensor, disp: torch.Tensor) -> torch.Tensor:
@@ -101,10 +118,6 @@ def warp(right: torch.Tensor, disp: torch.Tensor) -> torch.Tensor:
     gx = (xs - disp[:, 0]) * (2.0 / max(W - 1, 1)) - 1.0  # B x H x W
     gy = (ys * (2.0 / max(H - 1, 1)) - 1.0).expand_as(gx)
     return F.grid_sample(right, torch.stack((gx, gy), dim=-1), align_corners=True, padding_mode="zeros")
-
-
-def _up(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
-    return F.interpolate(x, size=like.shape[-2:], mode="bilinear", align_corners=False)
 
 
 def upsample_pred(cin: int = 1) -> nn.ConvTranspose2d:
@@ -228,12 +241,15 @@ class IResNet(StereoNet):
         base = dict(c1=64, c2=128, sh=32, redir=64, c3=256, c4=512, c5=512, c6=1024,
                     d5=512, d4=256, d3=128, d2=64, d1=32, d0=32, r=32, mini=16)
         ch = {k: max(4, int(round(v * w))) for k, v in base.items()}
+        if cfg["guide_mode"] not in RESAMPLE_MODES:
+            raise GStereoError(f"iResNet guide_mode must be one of {', '.join(RESAMPLE_MODES)}, "
+                               f"got {cfg['guide_mode']!r}")
         self.stem = Stem(ch)
-        self.des = DES(ch, cfg["corr_disp"] + 1)
+        self.des = DES(ch, 2 * cfg["corr_disp"] + 1)
         self.mini = conv(ch["c1"], ch["mini"])  # compress_conv1a1b, shared by both views
-        self.drs = DRS(ch, cfg["fc_disp"] + 1)
-        # correlation bin i at 1/4 resolution <-> i px there (4 i px at full resolution)
-        self.register_buffer("corr_bins", torch.arange(cfg["corr_disp"] + 1, dtype=torch.float32), persistent=False)
+        self.drs = DRS(ch, 2 * cfg["fc_disp"] + 1)
+        # disparity (px at 1/4 resolution, x4 at full resolution) of the modulated channels 0..corr_disp
+        self.register_buffer("corr_bins", disparity_channels(cfg["corr_disp"]), persistent=False)
         msra_init(self)
 
     def forward(self, left, right, hints=None, valid=None, k: float = 10.0, c: float = 1.0):
@@ -244,15 +260,24 @@ class IResNet(StereoNet):
         right = right - right.mean(dim=(2, 3), keepdim=True)
         return super().forward(left, right, hints, valid, k, c)
 
+    def guide_correlation(self, corr, hints, valid, k: float, c: float) -> torch.Tensor:
+        """Modulate the (B, 81, H/4, W/4) correlation with full-resolution (B, 1, H, W) hints:
+        channels 0..40 (disparities 40..0 at 1/4) by :func:`gstereo.guidance.guide`, the 40
+        negative-disparity channels keep weight 1."""
+        n = self.corr_bins.numel()
+        matched = guide(corr[:, :n], hints, valid, self.cfg["corr_stride"], self.corr_bins, k=k, c=c,
+                        kind="similarity", mode=self.cfg["guide_mode"])
+        return torch.cat((matched, corr[:, n:]), dim=1)
+
     def predict_padded(self, left, right, hints, valid, k, c) -> List[torch.Tensor]:
         B = left.shape[0]
         c1, c2, sh_l, sh_r = self.stem(left, right)
-        corr = correlation1d(c2[:B], c2[B:], self.cfg["corr_disp"])  # B x 41 x H/4 x W/4
+        corr = correlation1d(c2[:B], c2[B:], self.cfg["corr_disp"])  # B x 81 x H/4 x W/4
         if hints is not None and valid is not None:
-            corr = guide(corr, hints, valid, self.cfg["corr_stride"], self.corr_bins, k=k, c=c, kind="similarity")
+            corr = self.guide_correlation(corr, hints, valid, k, c)
         preds = self.des(corr, c1[:B], c2[:B], sh_l)
         mini = self.mini(c1)
-        corr_mini = correlation1d(mini[:B], mini[B:], self.cfg["fc_disp"])  # B x 21 x H/2 x W/2
+        corr_mini = correlation1d(mini[:B], mini[B:], self.cfg["fc_disp"])  # B x 41 x H/2 x W/2
         disp = preds[-1]
         iters = 1 if self.training else int(self.cfg["refine_iters"])
         for _ in range(iters):
@@ -266,6 +291,10 @@ class IResNet(StereoNet):
 
 
 def _create(name: str, **overrides: Any) -> IResNet:
+    unknown = sorted(set(overrides) - set(default_cfgs[name]))
+    if unknown:
+        raise GStereoError(f"unknown {name} option(s) {unknown}; known: {sorted(default_cfgs[name])}")
+    check_options(overrides, default_cfgs[name], f"{name} (--model-opt)", numbers_only=True)  # maxdisp=abc: one line
     cfg = dict(default_cfgs[name])
     cfg.update(overrides)
     cfg["name"] = name

@@ -9,15 +9,28 @@ Module names follow the official code (JiaRenChang/PSMNet ``models/stackhourglas
     first 3D convolution, hints at 1/4 resolution, disparity and c divided by 4)
     -> dres0/dres1 -> stacked hourglasses -> classifiers -> soft-argmin.
 
+Inference without autograd takes shortcuts that change only float rounding (tested in float64
+against the plain modules): BatchNorm folded into the convolutions (:class:`ConvBN`), the
+one-channel classifier convolution as a matrix product (:class:`ScoreConv3d`), both views' features
+in one batch, and the first 3D convolution computed from the 2D features without the 4D volume
+(:func:`concat_conv3d`; guided, plus :func:`guided_correction` from the hinted cells' columns, when
+at most a quarter of the 1/4-resolution cells hold hints). Training runs the official computation.
+
 Variants (``default_cfgs``): ``psmnet`` is the official network (5,224,768 parameters at maxdisp
 192); ``psmnet-tiny`` has 1/4 channels, residual blocks 1-2-1-1, one hourglass and regresses
 disparity at 1/4 resolution before upsampling it (it trains in minutes on a CPU).
+
+Options the paper's numbers depend on: ``guide_mode`` (:data:`gstereo.guidance.RESAMPLE_MODES`;
+``nearest`` = the official demo's, the default) and ``align_corners`` (:data:`ALIGN_CORNERS`):
+``"demo"`` (the default of ``psmnet``) is the official guided demo's placement, ``align_corners=True``
+on the final (trilinear) upsampling only and the SPP bilinear upsampling at PyTorch's default
+(False), the setting the official weights are run with; ``True`` / ``False`` set both.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import torch
 import torch.nn as nn
@@ -25,6 +38,7 @@ import torch.nn.functional as F
 
 from .. import guidance
 from ..errors import GStereoError
+from ..registry import check_options
 from . import MODELS
 from .base import StereoNet, soft_argmin
 
@@ -35,7 +49,7 @@ default_cfgs: Dict[str, Dict[str, Any]] = {
     "psmnet": dict(
         maxdisp=192, width=32, blocks=(3, 16, 3, 3), hourglasses=3, regression="full",
         mean=(0.485, 0.456, 0.406), std=(0.229, 0.224, 0.225), multiple=16, pad="top_right",
-        volume_stride=4, loss_weights=(0.5, 0.7, 1.0), guide_mode="average", align_corners=False,
+        volume_stride=4, loss_weights=(0.5, 0.7, 1.0), guide_mode="nearest", align_corners="demo",
         paper=_PAPER, source=_SOURCE, license="MIT",
         weights={"sceneflow": "pretrained_sceneflow.tar", "kitti2015": "pretrained_model_KITTI2015.tar",
                  "kitti2012": "pretrained_model_KITTI2012.tar"},
@@ -44,25 +58,91 @@ default_cfgs: Dict[str, Dict[str, Any]] = {
     "psmnet-tiny": dict(
         maxdisp=192, width=8, blocks=(1, 2, 1, 1), hourglasses=1, regression="quarter",
         mean=(0.485, 0.456, 0.406), std=(0.229, 0.224, 0.225), multiple=16, pad="top_right",
-        volume_stride=4, loss_weights=(1.0,), guide_mode="average", align_corners=False,
+        volume_stride=4, loss_weights=(1.0,), guide_mode="nearest", align_corners=False,
         paper=_PAPER + " (gstereo small preset)", source="gstereo", license="MIT",
         weights=None, weights_sha256=None,
     ),
 }
 
 
+# align_corners setting -> (SPP bilinear upsampling, final upsampling of the regression)
+ALIGN_CORNERS: Dict[Any, Tuple[bool, bool]] = {"demo": (False, True), True: (True, True), False: (False, False)}
+
+
+def upsampling_corners(setting: Any) -> Tuple[bool, bool]:
+    """``align_corners`` option -> (SPP, final) flags; GStereoError naming the allowed values."""
+    if isinstance(setting, bool) or setting == "demo":
+        return ALIGN_CORNERS[setting]
+    raise GStereoError(f"PSMNet align_corners must be one of 'demo', True, False, got {setting!r}")
+
+
 # ---------------------------------------------------------------- blocks (official names)
 
-def convbn(cin: int, cout: int, kernel: int, stride: int, pad: int, dilation: int) -> nn.Sequential:
-    return nn.Sequential(
+class ConvBN(nn.Sequential):
+    """``nn.Sequential(conv, bn)`` of the official code (same keys ``0.*``, ``1.*``), a bias-free
+    Conv2d, Conv3d or ConvTranspose3d then BatchNorm; in eval mode the BatchNorm (running statistics)
+    is folded into the convolution's weight and bias: one pass over the output instead of two,
+    equal up to float rounding."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        conv, bn = self[0], self[1]
+        if self.training or bn.training or bn.running_var is None:
+            return super().forward(x)
+        scale = bn.weight * torch.rsqrt(bn.running_var + bn.eps)
+        bias = bn.bias - bn.running_mean * scale
+        transposed = isinstance(conv, nn.ConvTranspose3d)
+        shape = [1] * conv.weight.dim()
+        shape[1 if transposed else 0] = -1  # the output-channel axis of the weight
+        weight = conv.weight * scale.view(shape)
+        if transposed:
+            return F.conv_transpose3d(x, weight, bias, conv.stride, conv.padding, conv.output_padding,
+                                      conv.groups, conv.dilation)
+        return conv._conv_forward(x, weight, bias)
+
+
+class ScoreConv3d(nn.Conv3d):
+    """The classifiers' last layer, 3x3x3 to one channel (``nn.Conv3d(C, 1, 3, padding=1, bias=False)``).
+
+    Without autograd on CPU it runs as one matrix product (27 taps x C) @ (C x DHW) and 27 shifted
+    sums in float32 or wider: oneDNN runs a one-output-channel 3D convolution at a few GFLOP/s
+    (0.21 s per 1/4-resolution volume of a 192x624 image, 0.07 s this way). Elsewhere the plain
+    convolution.
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.device.type != "cpu" or torch.is_grad_enabled() or self.kernel_size != (3, 3, 3) \
+                or self.out_channels != 1 or self.padding != (1, 1, 1) or self.stride != (1, 1, 1):
+            return super().forward(x)
+        B, C = x.shape[:2]
+        size = x.shape[2:]
+        taps = self.weight[0].permute(1, 2, 3, 0).reshape(27, C)  # (a, b, e) x C
+        y = torch.stack([torch.mm(taps, xb.reshape(C, -1)) for xb in x]).view(B, 3, 3, 3, *size)
+        out = y[:, 1, 1, 1].to(torch.promote_types(y.dtype, torch.float32), copy=True)
+        for a in range(3):
+            for b in range(3):
+                for e in range(3):
+                    if a == b == e == 1:
+                        continue
+                    dst, src = zip(*(_shifted(off - 1, n) for off, n in zip((a, b, e), size)))
+                    out[(slice(None),) + dst] += y[(slice(None), a, b, e) + src]
+        return out.unsqueeze(1).to(y.dtype)
+
+
+def _shifted(offset: int, n: int):
+    """Output and input index ranges of a tap at ``offset`` (-1, 0, 1) along an axis of n, zero padding."""
+    return slice(max(0, -offset), n - max(0, offset)), slice(max(0, offset), n + min(0, offset))
+
+
+def convbn(cin: int, cout: int, kernel: int, stride: int, pad: int, dilation: int) -> ConvBN:
+    return ConvBN(
         nn.Conv2d(cin, cout, kernel, stride, padding=dilation if dilation > 1 else pad,
                   dilation=dilation, bias=False),
         nn.BatchNorm2d(cout),
     )
 
 
-def convbn_3d(cin: int, cout: int, kernel: int, stride: int, pad: int) -> nn.Sequential:
-    return nn.Sequential(nn.Conv3d(cin, cout, kernel, stride, padding=pad, bias=False), nn.BatchNorm3d(cout))
+def convbn_3d(cin: int, cout: int, kernel: int, stride: int, pad: int) -> ConvBN:
+    return ConvBN(nn.Conv3d(cin, cout, kernel, stride, padding=pad, bias=False), nn.BatchNorm3d(cout))
 
 
 class BasicBlock(nn.Module):
@@ -153,10 +233,10 @@ class hourglass(nn.Module):  # noqa: N801 -- official module name
         self.conv2 = convbn_3d(c2, c2, 3, 1, 1)
         self.conv3 = nn.Sequential(convbn_3d(c2, c2, 3, 2, 1), nn.ReLU(inplace=True))
         self.conv4 = nn.Sequential(convbn_3d(c2, c2, 3, 1, 1), nn.ReLU(inplace=True))
-        self.conv5 = nn.Sequential(
+        self.conv5 = ConvBN(
             nn.ConvTranspose3d(c2, c2, 3, padding=1, output_padding=1, stride=2, bias=False), nn.BatchNorm3d(c2)
         )
-        self.conv6 = nn.Sequential(
+        self.conv6 = ConvBN(
             nn.ConvTranspose3d(c2, inplanes, 3, padding=1, output_padding=1, stride=2, bias=False),
             nn.BatchNorm3d(inplanes),
         )
@@ -193,6 +273,113 @@ def concat_volume(left: torch.Tensor, right: torch.Tensor, num_disp: int) -> tor
     return torch.cat([lv, rv], 1)
 
 
+def concat_conv3d(left: torch.Tensor, right: torch.Tensor, weight: torch.Tensor, num_disp: int) -> torch.Tensor:
+    """``conv3d(concat_volume(left, right, D), weight, padding=1)`` without building the volume.
+
+    Args:
+        left, right: (B, C, H, W) features; weight: (O, 2C, 3, 3, 3), no bias; num_disp: D >= 2.
+
+    Returns:
+        (B, O, D, H, W), equal to the convolution of the volume up to float rounding.
+
+    The volume's left half is ``left`` masked to x >= d, its right half ``right`` shifted by d, so
+    away from the first and last disparity planes and the last column the convolution reduces to
+    2D ones: with s = a - e (disparity tap a, column tap e), the left half gives
+    ``sum_{s <= x - d} Q_s(x)`` (Q_s: ``left`` through the taps with a - e = s) and the right half
+    ``Fr(x - d)`` with ``Fr(t) = sum_{s <= t} T_s(t - s)`` (T_s: ``right`` through the same taps,
+    summed over columns). Planes d = 0, D - 1 and column W - 1, where the zero padding of the
+    volume cuts taps differently, are convolved directly from their few volume slices.
+    """
+    B, C, H, W = left.shape
+    D = num_disp
+    O = weight.shape[0]
+    wl, wr = weight[:, :C], weight[:, C:]
+    shifts = range(-2, 3)  # s = a - e
+    zero = weight.new_zeros(O, C, 3)
+    # left: Q_s (3x3 2D kernels, taps (b, e) of disparity tap a = s + e)
+    kl = torch.stack([torch.stack([wl[:, :, s + e, :, e] if 0 <= s + e <= 2 else zero for e in range(3)], -1)
+                      for s in shifts])  # 5 x O x C x 3(b) x 3(e)
+    q = F.conv2d(left, kl.reshape(5 * O, C, 3, 3), padding=1)
+    dtype = q.dtype  # what a convolution gives here (bf16 under autocast); sums in float32 at least
+    acc = torch.promote_types(dtype, torch.float32)
+    q = q.to(acc).view(B, 5, O, H, W)
+    g = q.cumsum(1)  # g[:, i] = sum_{s <= i - 2} Q_s
+    # right: T_s (3x1 kernels: the taps with a - e = s summed over e)
+    kr = torch.stack([sum(wr[:, :, s + e, :, e] for e in range(3) if 0 <= s + e <= 2) for s in shifts])
+    t_ = F.conv2d(right, kr.reshape(5 * O, C, 3, 1), padding=(1, 0)).to(acc).view(B, 5, O, H, W)
+    fr = t_.new_zeros(B, O, H, W + 2)  # fr[..., t + 2] = Fr(t), t = -2 .. W - 1
+    for i, s in enumerate(shifts):
+        n = W - max(s, 0)
+        fr[..., s + 2 : s + 2 + n] += t_[:, i, ..., :n]
+    out = q.new_empty(B, O, D, H, W)
+    for d in range(D):
+        lo = min(max(0, d - 2), W)
+        plane = out[:, :, d]
+        plane[..., :lo] = 0
+        if lo == W:
+            continue
+        plane[..., lo:] = fr[..., lo - d + 2 : W - d + 2]
+        if d + 2 < W:
+            plane[..., d + 2 :] += g[:, 4, ..., d + 2 :]
+        for i in range(4):  # t = x - d = -2 .. 1: the taps with s <= t
+            x = d + i - 2
+            if 0 <= x < W:
+                plane[..., x] += g[:, i, ..., x]
+
+    # exact slices where the volume's zero padding cuts taps: planes 0 and D-1, column W-1
+    def planes(ds: Sequence[int]) -> torch.Tensor:
+        vols = []
+        for d in ds:
+            mask = (torch.arange(W, device=left.device) >= d).to(left.dtype)
+            vols.append(torch.cat((left * mask, F.pad(right, (d, 0))[..., :W]), 1))
+        return torch.stack(vols, 2)  # B x 2C x len(ds) x H x W
+    out[:, :, :1] = F.conv3d(planes((0, 1)), weight[:, :, 1:], padding=(0, 1, 1)).to(acc)
+    out[:, :, D - 1 :] = F.conv3d(planes((D - 2, D - 1)), weight[:, :, :2], padding=(0, 1, 1)).to(acc)
+    xs = torch.arange(W - 2, W, device=left.device)
+    src = xs.view(1, 2) - torch.arange(D, device=left.device).view(D, 1)  # D x 2: x - d
+    mask = (src >= 0).to(left.dtype)
+    lcol = left[..., W - 2 :].unsqueeze(2) * mask.view(1, 1, D, 1, 2)
+    rcol = right[..., src.clamp(min=0)].permute(0, 1, 3, 2, 4) * mask.view(1, 1, D, 1, 2)  # B x C x D x H x 2
+    out[..., W - 1 :] = F.conv3d(torch.cat((lcol, rcol), 1), weight[..., :2], padding=(1, 1, 0)).to(acc)
+    return out.to(dtype)
+
+
+def guided_correction(out: torch.Tensor, left: torch.Tensor, right: torch.Tensor, weight: torch.Tensor,
+                      gain: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
+    """Turn ``out`` = ``conv3d(V, weight, padding=1)`` of the concatenation volume V into the
+    convolution of the guided volume ``V * w``: adds ``conv3d(V * (w - 1))``, which only the
+    volume columns of the hinted cells feed (a matrix product over those columns, scattered to
+    their 3x3 neighbours).
+
+    Args:
+        out: (B, O, D, H, W), updated in place and returned; left, right: (B, C, H, W) features;
+        weight: (O, 2C, 3, 3, 3); gain: (B, D, H, W) the modulation weight w; cells: (B, H, W)
+            bool, True where w differs from 1.
+    """
+    B, O, D, H, W = out.shape
+    C = left.shape[1]
+    bi, yi, xi = cells.nonzero(as_tuple=True)
+    if bi.numel() == 0:
+        return out
+    d = torch.arange(D, device=out.device)
+    src = xi.view(-1, 1) - d.view(1, -1)  # N x D: right-view column x - d
+    inside = (src >= 0).to(left.dtype)
+    u = (gain[bi, :, yi, xi] - 1).to(left.dtype) * inside  # N x D
+    zl = left[bi, :, yi, xi].unsqueeze(2) * u.unsqueeze(1)  # N x C x D
+    zr = right[bi.view(-1, 1), :, yi.view(-1, 1), src.clamp(min=0)].permute(0, 2, 1) * u.unsqueeze(1)
+    z = F.pad(torch.cat((zl, zr), 1), (1, 1)).unfold(2, 3, 1)  # N x 2C x D x 3(a)
+    z = z.permute(0, 1, 3, 2).reshape(-1, 6 * C, D)  # N x (c, a) x D
+    taps = weight.permute(3, 4, 0, 1, 2).reshape(9 * O, 6 * C)  # (b, e, o) x (c, a)
+    contrib = torch.matmul(taps.to(z.dtype), z).view(-1, 3, 3, O, D)  # N x b x e x O x D
+    view = out.permute(0, 3, 4, 1, 2)  # B x H x W x O x D
+    for b in range(3):
+        for e in range(3):
+            yo, xo = yi - (b - 1), xi - (e - 1)
+            ok = (yo >= 0) & (yo < H) & (xo >= 0) & (xo < W)
+            view.index_put_((bi[ok], yo[ok], xo[ok]), contrib[ok, b, e].to(out.dtype), accumulate=True)
+    return out
+
+
 class PSMNet(StereoNet):
     """Stacked-hourglass PSMNet; ``cfg`` is one of :data:`default_cfgs` (plus overrides)."""
 
@@ -202,14 +389,16 @@ class PSMNet(StereoNet):
             raise GStereoError(f"PSMNet maxdisp must be a positive multiple of 16, got {cfg['maxdisp']}")
         if cfg["regression"] not in ("full", "quarter"):
             raise GStereoError(f"PSMNet regression must be 'full' or 'quarter', got {cfg['regression']!r}")
-        if cfg["guide_mode"] not in ("average", "nearest"):
-            raise GStereoError(f"PSMNet guide_mode must be 'average' or 'nearest', got {cfg['guide_mode']!r}")
+        if cfg["guide_mode"] not in guidance.RESAMPLE_MODES:
+            raise GStereoError(f"PSMNet guide_mode must be one of {', '.join(guidance.RESAMPLE_MODES)}, "
+                               f"got {cfg['guide_mode']!r}")
+        spp_corners, self._final_corners = upsampling_corners(cfg["align_corners"])
         if len(cfg["loss_weights"]) != cfg["hourglasses"]:
             raise GStereoError(f"{cfg['hourglasses']} hourglasses need as many loss_weights, got {cfg['loss_weights']}")
         self.cfg = dict(cfg)
         self.maxdisp = cfg["maxdisp"]
         w = cfg["width"]
-        self.feature_extraction = feature_extraction(w, cfg["blocks"], cfg["align_corners"])
+        self.feature_extraction = feature_extraction(w, cfg["blocks"], spp_corners)
         self.dres0 = nn.Sequential(
             convbn_3d(2 * w, w, 3, 1, 1), nn.ReLU(inplace=True), convbn_3d(w, w, 3, 1, 1), nn.ReLU(inplace=True)
         )
@@ -217,7 +406,7 @@ class PSMNet(StereoNet):
         for i in range(cfg["hourglasses"]):
             setattr(self, f"dres{i + 2}", hourglass(w))
             setattr(self, f"classif{i + 1}", nn.Sequential(
-                convbn_3d(w, w, 3, 1, 1), nn.ReLU(inplace=True), nn.Conv3d(w, 1, 3, padding=1, stride=1, bias=False)
+                convbn_3d(w, w, 3, 1, 1), nn.ReLU(inplace=True), ScoreConv3d(w, 1, 3, padding=1, stride=1, bias=False)
             ))
         self._init_weights()
 
@@ -230,6 +419,13 @@ class PSMNet(StereoNet):
             elif isinstance(m, (nn.BatchNorm2d, nn.BatchNorm3d)):
                 m.weight.data.fill_(1)
                 m.bias.data.zero_()
+
+    def features(self, left: torch.Tensor, right: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """Normalised padded (B, 3, H, W) images -> their (B, F, H/4, W/4) features."""
+        if self.training:  # BatchNorm statistics per view, as the official code
+            return self.feature_extraction(left), self.feature_extraction(right)
+        # one batch of 2B: the same result (running statistics), larger convolutions
+        return self.feature_extraction(torch.cat((left, right))).chunk(2)
 
     def cost_volume(
         self,
@@ -245,8 +441,7 @@ class PSMNet(StereoNet):
         The modulation runs in float32 (bf16 would quantise 1/4-resolution hints by up to 0.25 px,
         the size of c/4) and in place when no gradient is needed.
         """
-        fl, fr = self.feature_extraction(left), self.feature_extraction(right)
-        cost = concat_volume(fl, fr, self.maxdisp // 4)
+        cost = concat_volume(*self.features(left, right), self.maxdisp // 4)
         if hints is None or valid is None:
             return cost
         work = cost if cost.dtype == torch.float32 else cost.float()
@@ -264,9 +459,17 @@ class PSMNet(StereoNet):
         k: float,
         c: float,
     ) -> List[torch.Tensor]:
-        cost = self.cost_volume(left, right, hints, valid, k, c)
-        cost0 = self.dres0(cost)
-        del cost
+        gain = self._sparse_gain(hints, valid, left.shape, k, c) if not torch.is_grad_enabled() else None
+        if gain is not None:  # inference: the first 3D convolution without the 4D volume
+            first = self.dres0[0]
+            fl, fr = self.features(left, right)
+            cost0 = concat_conv3d(fl, fr, first[0].weight, self.maxdisp // 4)
+            cells = (gain != 1).any(1)
+            if bool(cells.any()):
+                cost0 = guided_correction(cost0, fl, fr, first[0].weight, gain, cells)
+            cost0 = self.dres0[1:](first[1](cost0))
+        else:
+            cost0 = self.dres0(self.cost_volume(left, right, hints, valid, k, c))
         cost0 = self.dres1(cost0) + cost0
         pre1 = post = None
         out = cost0
@@ -283,22 +486,35 @@ class PSMNet(StereoNet):
             costs = costs[-1:]
         return [self._regress(ci, left.shape[-2:]) for ci in costs]
 
+    def _sparse_gain(self, hints, valid, shape, k: float, c: float) -> Optional[torch.Tensor]:
+        """The (B, D/4, H/4, W/4) modulation weight (all ones unguided) when at most a quarter of
+        the 1/4-resolution cells hold a hint (the sparse correction is then cheaper than convolving
+        the guided volume), else None."""
+        B, _, H, W = shape
+        gain = torch.ones(B, self.maxdisp // 4, H // 4, W // 4, device=self.dres0[0][0].weight.device)
+        if hints is None or valid is None or not bool(valid.any()):
+            return gain
+        gain = guidance.guide(gain, hints, valid, stride=4, k=k, c=c, kind="similarity",
+                              mode=self.cfg["guide_mode"], inplace=True)
+        return gain if float((gain != 1).any(1).float().mean()) <= 0.25 else None
+
     def _regress(self, cost: torch.Tensor, size) -> torch.Tensor:
         """(B, 1, D/4, H/4, W/4) scores -> (B, 1, H, W) disparity in full-resolution px."""
         H, W = size
         if self.cfg["regression"] == "full":
-            up = F.interpolate(cost, (self.maxdisp, H, W), mode="trilinear", align_corners=self.cfg["align_corners"])
+            up = F.interpolate(cost, (self.maxdisp, H, W), mode="trilinear", align_corners=self._final_corners)
             disp = torch.arange(self.maxdisp, device=cost.device, dtype=torch.float32)
             return soft_argmin(up.squeeze(1), disp)
         d4 = torch.arange(self.maxdisp // 4, device=cost.device, dtype=torch.float32)
         disp4 = soft_argmin(cost.squeeze(1), d4) * 4.0
-        return F.interpolate(disp4, (H, W), mode="bilinear", align_corners=self.cfg["align_corners"])
+        return F.interpolate(disp4, (H, W), mode="bilinear", align_corners=self._final_corners)
 
 
 def _create(variant: str, **overrides: Any) -> PSMNet:
     unknown = sorted(set(overrides) - set(default_cfgs[variant]))
     if unknown:
         raise GStereoError(f"unknown {variant} option(s) {unknown}; known: {sorted(default_cfgs[variant])}")
+    check_options(overrides, default_cfgs[variant], f"{variant} (--model-opt)", numbers_only=True)  # maxdisp=abc: one line
     cfg = dict(default_cfgs[variant], **overrides, name=variant)
     for key in ("blocks", "loss_weights", "mean", "std"):
         if cfg.get(key) is not None:

@@ -1,6 +1,6 @@
 """Everything that predicts disparity, behind one interface and registered by name.
 
-``create_pipeline("sgm")``, ``create_pipeline("psmnet-tiny", weights=...)``, ``"mccnn-sgm"``,
+``create_pipeline("sgm")``, ``create_pipeline("psmnet-tiny", weights=...)``, ``"mccnn-sgm"``, ``"opencv-sgbm"``,
 fusion baselines (``"marin"``, ``"martins"``) wrap another pipeline. See :class:`Pipeline`.
 """
 
@@ -26,7 +26,7 @@ def list_pipelines() -> list:
 
 
 def _import_all() -> None:
-    for mod in ("sgm", "nets", "fusion", "mccnn_sgm"):
+    for mod in ("sgm", "nets", "fusion", "mccnn_sgm", "opencv_sgbm"):
         try:
             importlib.import_module(f"{__name__}.{mod}")
         except ModuleNotFoundError as e:

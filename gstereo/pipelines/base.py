@@ -44,5 +44,23 @@ class Pipeline:
         """
         raise NotImplementedError
 
+    #: Which image each part of the matcher sees under ``--guidance vpp`` (recorded in the run record).
+    vpp_inputs: Dict[str, str] = {"matcher": "VPP pair"}
+
+    def predict_vpp(
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        vpp_left: np.ndarray,
+        vpp_right: np.ndarray,
+        max_disp: int = 192,
+    ) -> np.ndarray:
+        """Predict from a pair painted by :func:`gstereo.vpp.paint` (no modulation).
+
+        ``left``/``right`` are the original (H, W, 3) uint8 images, for the parts of a matcher
+        that keep them (:attr:`vpp_inputs`); by default the whole matcher sees the painted pair.
+        """
+        return self.predict(vpp_left, vpp_right, None, None, max_disp=max_disp)
+
     def describe(self) -> Dict[str, Any]:
         return {"name": self.name}

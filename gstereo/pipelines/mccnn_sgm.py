@@ -127,6 +127,12 @@ class McCnnSgm(Pipeline):
         disp = sgm_from_cost(cost, self.params, gray=to_gray(left))
         return np.asarray(disp, np.float32)
 
+    vpp_inputs = {"features": "VPP pair", "adaptive P2 (when on)": "original left"}
+
+    def predict_vpp(self, left, right, vpp_left, vpp_right, max_disp: int = 192) -> np.ndarray:
+        cost = self.cost_volume(vpp_left, vpp_right, None, None, 10.0, 1.0, int(self.max_disp or max_disp))
+        return np.asarray(sgm_from_cost(cost, self.params, gray=to_gray(left)), np.float32)
+
     def describe(self) -> Dict[str, Any]:
         return {
             "name": self.name,

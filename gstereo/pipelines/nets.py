@@ -4,10 +4,15 @@
 ``gstereo.networks.create_model("psmnet")`` with its checkpoint: numpy uint8 RGB in, (H, W)
 float32 disparity out, under ``torch.inference_mode``, guided when hints are given. Without
 weights the network is randomly initialised (seed 0) and :meth:`NetworkPipeline.describe` says so.
+
+Settings the paper's numbers depend on are model options (``--model-opt KEY=VALUE``) and are named in
+the run record: ``guide_mode`` (``nearest``, the paper's default, or ``average``; PSMNet and iResNet)
+and ``align_corners`` (``demo``, the default of ``psmnet``, ``true`` or ``false``; PSMNet).
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -17,11 +22,13 @@ from ..errors import GStereoError
 from ..networks import create_model, list_models
 from ..networks.base import count_parameters
 from ..networks.checkpoints import load_checkpoint
+from ..precision import bf16_native
 from . import PIPELINES
 from .base import Pipeline
 
 Pair = Tuple[np.ndarray, np.ndarray, Optional[np.ndarray], Optional[np.ndarray]]
 INIT_SEED = 0
+SETTINGS = ("guide_mode", "align_corners")  # change what trained weights compute: named in the record
 
 
 def _device(name: str) -> torch.device:
@@ -48,7 +55,8 @@ class NetworkPipeline(Pipeline):
         weights: checkpoint path (official or gstereo format); None = random initialisation.
         device: ``"cpu"`` or ``"cuda"``.
         batch_size: pairs per forward in :meth:`predict_batch`.
-        amp: bf16 autocast (CPU with AMX or CUDA); the guide itself runs in float32.
+        amp: bf16 autocast where bf16 is native (CUDA, CPUs with AMX / AVX512-BF16: see
+            :func:`gstereo.precision.bf16_native`; float32 elsewhere); the guide runs in float32.
         **model_kwargs: overrides of the model's cfg (e.g. ``guide_mode="nearest"``, ``maxdisp=256``).
     """
 
@@ -66,22 +74,33 @@ class NetworkPipeline(Pipeline):
         self.name = model_name
         self.device = _device(device)
         self.batch_size = int(batch_size)
-        self.amp = bool(amp)
+        # bf16 where it is native; a CPU that emulates it would run many times slower than float32
+        self.amp = bool(amp) and bf16_native(str(self.device))
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(INIT_SEED)
             self.model = create_model(model_name, **model_kwargs)
         self.weights_info: Optional[Dict[str, Any]] = None
         if weights is not None:
             self.weights_info = load_checkpoint(self.model, weights)
+            self._warn_if_trained_otherwise(self.weights_info.get("cfg"))
         self.model.eval().to(self.device)
+
+    def _warn_if_trained_otherwise(self, saved: Optional[Dict[str, Any]]) -> None:
+        """A gstereo checkpoint records the settings it was trained with: say when this run differs."""
+        for key in SETTINGS:
+            if saved and key in saved and key in self.cfg and saved[key] != self.cfg[key]:
+                warnings.warn(f"{self.weights_info['path']} was trained with {key}={saved[key]!r}, this run "
+                              f"uses {self.cfg[key]!r} (--model-opt {key}={saved[key]} to match)")
 
     @property
     def cfg(self) -> Dict[str, Any]:
         return self.model.cfg
 
-    def _forward(self, batch: Sequence[Pair], k: float, c: float) -> List[np.ndarray]:
+    def _forward(self, batch: Sequence[Pair], k: float, c: float,
+                 context: Optional[Sequence[np.ndarray]] = None) -> List[np.ndarray]:
         """Same-size pairs -> list of (H, W) float32; pairs without hints get an all-zero mask
-        (bit-identical to no guide), so guided and unguided pairs share a batch."""
+        (bit-identical to no guide), so guided and unguided pairs share a batch. ``context``: the
+        images a network's context encoder reads instead of the left ones (VPP, RAFT-Stereo)."""
         left = torch.stack([_image(p[0], "left") for p in batch]).to(self.device)
         right = torch.stack([_image(p[1], "right") for p in batch]).to(self.device)
         if left.shape != right.shape:
@@ -102,8 +121,19 @@ class NetworkPipeline(Pipeline):
                 valid[i, 0] = torch.from_numpy(m.astype(np.float32))
             hints, valid = hints.to(self.device), valid.to(self.device)
         with torch.inference_mode(), torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.amp):
-            out = self.model(left, right, hints, valid, k=k, c=c)
+            ctx = {} if context is None else {"context": torch.stack([_image(x, "left") for x in context]).to(self.device)}
+            out = self.model(left, right, hints, valid, k=k, c=c, **ctx)
         return [o[0].float().cpu().numpy() for o in out]
+
+    @property
+    def vpp_inputs(self) -> Dict[str, str]:
+        return getattr(self.model, "vpp_inputs", {"network": "VPP pair"})
+
+    def predict_vpp(self, left, right, vpp_left, vpp_right, max_disp=192) -> np.ndarray:
+        """The painted pair through the network; a network with ``context_from_original`` (RAFT-Stereo)
+        reads the original left image in its context encoder."""
+        ctx = [left] if getattr(self.model, "context_from_original", False) else None
+        return self._forward([(vpp_left, vpp_right, None, None)], 10.0, 1.0, ctx)[0]
 
     def predict(self, left, right, hints=None, hint_mask=None, k=10.0, c=1.0, max_disp=192) -> np.ndarray:
         """(H, W, 3) uint8 RGB pair (+ (H, W) hints and bool mask) -> (H, W) float32 disparity.
@@ -136,6 +166,7 @@ class NetworkPipeline(Pipeline):
             "weights_format": w["format"] if w else None,
             "init": "checkpoint" if w else f"random (seed {INIT_SEED}): no --weights given",
             "cfg": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.model.cfg.items()},
+            **{key: self.cfg[key] for key in SETTINGS if key in self.cfg},
             "parameters": count_parameters(self.model),
             "device": str(self.device),
             "batch_size": self.batch_size,

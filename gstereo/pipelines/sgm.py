@@ -6,7 +6,7 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-from ..sgm import SGMParams, sgm
+from ..sgm import SGMParams, preset_params, sgm
 from . import PIPELINES
 from .base import Pipeline
 
@@ -16,8 +16,8 @@ class SGMPipeline(Pipeline):
 
     name = "sgm"
 
-    def __init__(self, params: SGMParams):
-        self.params = params
+    def __init__(self, params: SGMParams, preset: Optional[str] = None):
+        self.params, self.preset = params, preset
 
     def predict(
         self,
@@ -31,25 +31,30 @@ class SGMPipeline(Pipeline):
     ) -> np.ndarray:
         return sgm(left, right, max_disp, hints, hint_mask, k, c, self.params)
 
+    # as rSGM in the VPP reference: census on the painted pair, adaptive P2 on the original left
+    vpp_inputs = {"census": "VPP pair", "adaptive P2": "original left (and right for the LR check's right view)"}
+
+    def predict_vpp(self, left, right, vpp_left, vpp_right, max_disp: int = 192) -> np.ndarray:
+        return sgm(vpp_left, vpp_right, max_disp, params=self.params, penalty_images=(left, right))
+
     def describe(self) -> Dict[str, Any]:
-        return {"name": self.name, "params": self.params.to_dict(), "guidance": "dissimilarity, before aggregation"}
+        return {"name": self.name, "preset": self.preset or "default", "params": self.params.to_dict(),
+                "guidance": "dissimilarity, before aggregation"}
 
 
 @PIPELINES.register("sgm")
-def make_sgm(**overrides: Any) -> SGMPipeline:
-    """Census SGM (rSGM-style); keyword arguments override :class:`gstereo.sgm.SGMParams` fields."""
-    if "census" in overrides:
+def make_sgm(preset: Optional[str] = None, **overrides: Any) -> SGMPipeline:
+    """Census SGM; ``preset`` names a :data:`gstereo.sgm.PRESETS` entry (``rsgm``: rSGM's
+    published settings), keyword arguments override :class:`gstereo.sgm.SGMParams` fields."""
+    if isinstance(overrides.get("census"), list):
         overrides["census"] = tuple(overrides["census"])
-    return SGMPipeline(_params(overrides))
+    return SGMPipeline(_params(preset, overrides), preset)
 
 
-def _params(overrides: Dict[str, Any]) -> SGMParams:
+def _params(preset: Optional[str], overrides: Dict[str, Any]) -> SGMParams:
     import dataclasses
 
-    from ..errors import GStereoError
+    from ..registry import check_options
 
-    fields = {f.name for f in dataclasses.fields(SGMParams)}
-    unknown = sorted(set(overrides) - fields)
-    if unknown:
-        raise GStereoError(f"unknown SGM parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(fields))}")
-    return SGMParams(**overrides)
+    check_options(overrides, {f.name: f.default for f in dataclasses.fields(SGMParams)}, "SGM (--model-opt)")
+    return preset_params(preset, **overrides)

@@ -4,8 +4,15 @@ aggregation -> WTA + sub-pixel -> left-right check -> fill -> median. One file p
 - :mod:`.census` census transform, :mod:`.cost` Hamming cost volume (uint16),
 - :mod:`.modulate` the paper's dissimilarity modulation on hinted pixels (calls gstereo.guidance),
 - :mod:`.aggregate` path aggregation (numba, with a numpy oracle),
-- :mod:`.wta` winner-takes-all, sub-pixel parabola, right-view disparity from the same volume,
+- :mod:`.wta` winner-takes-all, sub-pixel parabola or equiangular fit, uniqueness test,
+  right-view disparity from the same volume,
 - :mod:`.refine` left-right check and background filling.
+
+Guidance survives the post-processing: by default the right-view map of the LR check comes from
+its own SGM, guided by the hints moved to the right view (:func:`right_view_disparity`), and
+pixels that agree with their nearest hint (up to 6 px away) pass the check
+(``SGMParams.protect_hints``); both chosen leave-one-dataset-out
+(``benchmarks/bench_sgm_guided.py``). ``PRESETS["rsgm"]`` holds rSGM's published settings.
 
 The hot loops are numba ``@njit(cache=True)`` (first call compiles, about 10-20 s, then cached).
 Each thread keeps the two volumes of its last call (cost and forward sum, about 240 MB at
@@ -29,9 +36,12 @@ from ..hints import check_hints
 from .aggregate import _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, p2_maps
 from .census import census_transform
 from .cost import hamming_cost
-from .modulate import modulate_cost
-from .refine import fill_invalid, lr_check
-from .wta import winner_takes_all
+from .modulate import hints_to_right, modulate_cost
+from .refine import agrees_with_hints, fill_invalid, lr_check
+from .wta import FITS, winner_takes_all
+
+
+RIGHT_VIEWS = ("own", "shared")
 
 
 @dataclass(frozen=True)
@@ -40,12 +50,20 @@ class SGMParams:
 
     census: (height, width) census window, odd x odd, <= 64 neighbours (rSGM: 5x5).
     P1: penalty of a 1 px disparity step. P2: penalty of a larger jump.
-    adaptive_p2: P2 -> max(P1, P2 - p2_gamma * |I(p) - I(p - r)|) (rSGM), needs the gray image.
-    p2_gamma: slope of that decrease per gray level (0..255).
-    paths: 4 or 8 scanline directions. subpixel: parabola refinement of the WTA minimum.
-    lr_check / lr_tol: left-right consistency (px). fill: fill LR-invalid pixels along the row
-    with the background (smaller) neighbour so every pixel has a value.
-    median: median filter size on the output (0 or 1 = off; 3 or 5).
+    adaptive_p2: P2 -> max(p2_min, P2 - p2_gamma * |I(p) - I(p - r)|) (rSGM's form, where P2 is
+    its gamma and p2_gamma its alpha), needs the gray image. p2_min: that floor (None = P1).
+    paths: 4 or 8 scanline directions. subpixel: sub-pixel refinement of the WTA minimum with
+    subpixel_fit ``parabola`` or ``equiangular`` (rSGM). uniqueness: keep a winner only if its
+    cost is <= uniqueness x the runner-up's, unless the runner-up is its neighbour (rSGM: 0.95;
+    1 = off).
+    lr_check / lr_tol: left-right consistency (px). right_view: the map it checks against:
+    ``own`` = SGM run on the right image with the hints moved to the right view (guided as the
+    left one is); ``shared`` = read from the left volume (``S_R(x, d) = S_L(x + d, d)``, rSGM's
+    and OpenCV's way, half the work).
+    protect_hints: pixels within lr_tol px of the nearest hint, when that hint is at most
+    protect_radius px away (0: the hinted pixels only), pass the check.
+    fill: fill LR-invalid pixels along the row with the background (smaller) neighbour so every
+    pixel has a value. median: median filter size on the output (0 or 1 = off; 3 or 5).
     """
 
     census: Tuple[int, int] = (5, 5)
@@ -53,10 +71,16 @@ class SGMParams:
     P2: float = 100.0
     adaptive_p2: bool = True
     p2_gamma: float = 1.0
+    p2_min: Optional[float] = None
     paths: int = 8
     subpixel: bool = True
+    subpixel_fit: str = "parabola"
+    uniqueness: float = 1.0
     lr_check: bool = True
     lr_tol: float = 1.0
+    right_view: str = "own"
+    protect_hints: bool = True
+    protect_radius: int = 6
     fill: bool = True
     median: int = 3
 
@@ -65,15 +89,44 @@ class SGMParams:
             raise GStereoError(f"SGM paths must be 4 or 8, got {self.paths}")
         if not (self.P1 >= 0 and self.P2 >= self.P1):
             raise GStereoError(f"SGM penalties need 0 <= P1 <= P2, got P1={self.P1}, P2={self.P2}")
+        if self.p2_min is not None and (not isinstance(self.p2_min, (int, float)) or not 0 <= self.p2_min <= self.P2):
+            raise GStereoError(f"SGM p2_min must be in [0, P2={self.P2}], got {self.p2_min}")
         if self.median not in (0, 1, 3, 5):
             raise GStereoError(f"SGM median must be 0, 1, 3 or 5, got {self.median}")
+        if self.protect_radius < 0:
+            raise GStereoError(f"SGM protect_radius must be >= 0, got {self.protect_radius}")
         if self.lr_tol < 0 or self.p2_gamma < 0:
             raise GStereoError(f"SGM lr_tol and p2_gamma must be >= 0, got {self.lr_tol}, {self.p2_gamma}")
+        if self.subpixel_fit not in FITS:
+            raise GStereoError(f"SGM subpixel_fit must be one of {', '.join(FITS)}, got {self.subpixel_fit!r}")
+        if not 0 < self.uniqueness <= 1:
+            raise GStereoError(f"SGM uniqueness must be in (0, 1], got {self.uniqueness}")
+        if self.right_view not in RIGHT_VIEWS:
+            raise GStereoError(f"SGM right_view must be one of {', '.join(RIGHT_VIEWS)}, got {self.right_view!r}")
 
     def to_dict(self) -> Dict:
         d = dataclasses.asdict(self)
         d["census"] = list(self.census)
         return d
+
+
+#: Named settings (``--model-opt preset=NAME``); explicit options override them.
+#: ``rsgm``: rSGM (Spangenberg et al. 2014, the code the paper ran) as a public wrapper sets it:
+#: census 5x5, P1 = 11, P2 = max(P2min = 17, gamma = 35 - alpha = 0.5 * |dI|), uniqueness 0.95,
+#: equiangular sub-pixel, right view read from the same volume. gstereo's hint protection
+#: (not part of rSGM) stays on; ``protect_hints=false`` turns it off.
+PRESETS: Dict[str, Dict] = {
+    "default": {},
+    "rsgm": dict(census=(5, 5), P1=11.0, P2=35.0, p2_gamma=0.5, p2_min=17.0, adaptive_p2=True, paths=8,
+                 uniqueness=0.95, subpixel_fit="equiangular", right_view="shared"),
+}
+
+
+def preset_params(name: Optional[str] = None, **overrides) -> SGMParams:
+    """:class:`SGMParams` of preset ``name`` (None = the defaults) with ``overrides`` on top."""
+    if name is not None and name not in PRESETS:
+        raise GStereoError(f"unknown SGM preset {name!r}; known: {', '.join(PRESETS)}")
+    return SGMParams(**{**PRESETS.get(name or "default", {}), **overrides})
 
 
 _WORKSPACE = threading.local()
@@ -116,9 +169,28 @@ def _volume(cost: np.ndarray, params: SGMParams, cost_max: Optional[float]) -> T
     return cost.astype(np.float32, copy=False), None
 
 
+def _disparities(
+    cost: np.ndarray, params: SGMParams, gray: Optional[np.ndarray], cost_max: Optional[float],
+) -> Tuple[np.ndarray, np.ndarray]:
+    """Aggregation + WTA of one volume: (left, right) (H, W) float32 px (see :func:`winner_takes_all`)."""
+    vol, vmax = _volume(cost, params, cost_max)
+    vol = np.ascontiguousarray(vol)
+    floor = params.P1 if params.p2_min is None else params.p2_min
+    p2 = p2_maps(gray if params.adaptive_p2 else None, vol.shape[:2], floor, params.P2, params.p2_gamma, vol.dtype)
+    A = _buffer("sum_a", vol.shape, vol.dtype)
+    if params.subpixel_fit == "parabola" and params.uniqueness >= 1:
+        # The WTA fused into the second sweep (one volume less to write and read back) beat the two
+        # sweeps on two threads + a parallel WTA (aggregate_halves) in every run on the shared
+        # 2-core machines: 0.29 vs 0.32-0.34 s at KITTI size, D=128, where two free cores are rare.
+        return aggregate_wta(vol, params.P1, p2, params.paths, params.subpixel, vmax, A)
+    A, B = aggregate_halves(vol, params.P1, p2, params.paths, vmax, (A, _buffer("sum_b", vol.shape, vol.dtype)))
+    return winner_takes_all(A, params.subpixel, B, params.subpixel_fit, params.uniqueness)
+
+
 def sgm_from_cost(
     cost: np.ndarray, params: Optional[SGMParams] = None, gray: Optional[np.ndarray] = None,
     timings: Optional[Dict[str, float]] = None, cost_max: Optional[float] = None,
+    right: Optional[np.ndarray] = None, hints: Optional[np.ndarray] = None, hint_mask: Optional[np.ndarray] = None,
 ) -> np.ndarray:
     """Aggregation + WTA + sub-pixel + LR check + fill + median on any dissimilarity volume.
 
@@ -128,10 +200,14 @@ def sgm_from_cost(
             when ``params.adaptive_p2``).
         timings: optional dict that receives seconds per stage.
         cost_max: an upper bound of ``cost`` when the caller knows one (saves a pass).
+        right: (H, W) right-view disparity (px) to check against; None reads it from this
+            volume (``params.right_view`` is applied by :func:`sgm`, which has the images).
+        hints, hint_mask: (H, W) px and bool, the hints already applied to ``cost``; with
+            ``params.protect_hints`` those the result agrees with pass the LR check.
 
     Returns:
-        (H, W) float32 disparity in px, dense when ``params.fill``; pixels failing the LR check
-        are NaN when ``lr_check`` and not ``fill``.
+        (H, W) float32 disparity in px, dense when ``params.fill`` (0 in a row with no valid
+        pixel); pixels failing the LR or uniqueness test are NaN when not ``fill``.
     """
     params = params or SGMParams()
     if cost.ndim != 3 or cost.shape[2] < 2:
@@ -140,19 +216,20 @@ def sgm_from_cost(
         raise GStereoError("adaptive_p2 needs the gray image: pass gray= or set adaptive_p2=False")
     if gray is not None and gray.shape != cost.shape[:2]:
         raise GStereoError(f"gray {gray.shape} does not match the cost {cost.shape}")
+    if right is not None and right.shape != cost.shape[:2]:
+        raise GStereoError(f"right-view disparity {right.shape} does not match the cost {cost.shape}")
     t = time.perf_counter()
-    vol, vmax = _volume(cost, params, cost_max)
-    vol = np.ascontiguousarray(vol)
-    p2 = p2_maps(gray if params.adaptive_p2 else None, vol.shape[:2], params.P1, params.P2, params.p2_gamma, vol.dtype)
-    # The WTA fused into the second sweep (one volume less to write and read back) beat the two
-    # sweeps on two threads + a parallel WTA (aggregate_halves) in every run on the shared
-    # 2-core machines: 0.29 vs 0.32-0.34 s at KITTI size, D=128, where two free cores are rare.
-    A = _buffer("sum_a", vol.shape, vol.dtype)
-    left, right = aggregate_wta(vol, params.P1, p2, params.paths, params.subpixel, vmax, A)
+    left, shared = _disparities(cost, params, gray, cost_max)
     t2 = time.perf_counter()
+    ok = np.isfinite(left)
     if params.lr_check:
-        ok = lr_check(left, right, params.lr_tol)
+        ok = lr_check(left, shared if right is None else right, params.lr_tol)
+        if params.protect_hints and hint_mask is not None:
+            ok |= agrees_with_hints(left, hints, hint_mask, params.protect_radius, params.lr_tol)
+    if not ok.all():
         left = fill_invalid(left, ok) if params.fill else np.where(ok, left, np.float32(np.nan))
+        if params.fill:
+            left = np.nan_to_num(left, nan=0.0)
     if params.median > 1:
         left = cv2.medianBlur(left, params.median)
     t3 = time.perf_counter()
@@ -175,6 +252,35 @@ def census_cost(
     return gl, hamming_cost(census_transform(gl, window), census_transform(gr, window), int(max_disp), out)
 
 
+def _flip(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a[:, ::-1])
+
+
+def right_view_disparity(
+    left: np.ndarray, right: np.ndarray, max_disp: int, hints: Optional[np.ndarray] = None,
+    hint_mask: Optional[np.ndarray] = None, k: float = 10.0, c: float = 1.0, params: Optional[SGMParams] = None,
+    out: Optional[np.ndarray] = None, penalty_image: Optional[np.ndarray] = None,
+) -> np.ndarray:
+    """Right-view disparity from SGM with the right image as reference, guided by the hints
+    moved to the right view (:func:`hints_to_right`): the map the left one is checked against
+    sees the hints as the left one does. Runs as left SGM on the mirrored, swapped pair.
+
+    Args as :func:`sgm` (hints on the left grid); ``out``: an (H, W, D) uint16 cost buffer;
+    ``penalty_image``: the right image the adaptive P2 reads (default ``right``).
+    Returns: (H, W) float32 px on the right image's grid (before any median), NaN where not unique.
+    """
+    params = params or SGMParams()
+    gray, cost = census_cost(_flip(right), _flip(left), max_disp, params.census, out)
+    if penalty_image is not None:
+        gray = _flip(to_gray(penalty_image))
+    bound = params.census[0] * params.census[1] - 1
+    if hints is not None and hint_mask is not None and hint_mask.any():
+        g, m = hints_to_right(hints, hint_mask)
+        cost = modulate_cost(cost, _flip(g), _flip(m), k, c, inplace=True)
+        bound *= max(1.0, float(k))
+    return _flip(_disparities(cost, params, gray, np.ceil(bound))[0])
+
+
 def sgm(
     left: np.ndarray,
     right: np.ndarray,
@@ -185,6 +291,7 @@ def sgm(
     c: float = 1.0,
     params: Optional[SGMParams] = None,
     timings: Optional[Dict[str, float]] = None,
+    penalty_images: Optional[Tuple[np.ndarray, np.ndarray]] = None,
 ) -> np.ndarray:
     """(Guided) census SGM, the paper's SGM-gd when hints are given.
 
@@ -195,6 +302,8 @@ def sgm(
             gives plain SGM (bit for bit).
         k, c: modulation gain and width (px), paper: k=10, c=1.
         params: :class:`SGMParams`. timings: optional dict receiving seconds per stage.
+        penalty_images: (left, right) images the adaptive P2 reads instead of the matched pair
+            (VPP: census on the painted pair, penalties on the original one, as rSGM in VPP).
 
     Returns:
         (H, W) float32 dense disparity in px.
@@ -203,23 +312,33 @@ def sgm(
     t0 = time.perf_counter()
     H, W = left.shape[:2]
     buf = _buffer("cost", (H, W, int(max_disp)), np.uint16) if 2 <= int(max_disp) <= W else None
-    gray, cost = census_cost(left, right, max_disp, params.census, buf)
-    t1 = time.perf_counter()
     guided = hints is not None and hint_mask is not None and bool(hint_mask.any())
     if guided:
-        check_hints(hints, hint_mask, gray.shape)
-        cost = modulate_cost(cost, hints, hint_mask.astype(bool), k, c, inplace=True)
+        check_hints(hints, hint_mask, (H, W))
+        hint_mask = hint_mask.astype(bool)
+    g, m = (hints, hint_mask) if guided else (None, None)
+    disp_r = None
+    if params.lr_check and params.right_view == "own":  # first: it reuses the cost buffer
+        disp_r = right_view_disparity(left, right, max_disp, g, m, k, c, params, buf,
+                                      penalty_images[1] if penalty_images is not None else None)
+    t1 = time.perf_counter()
+    gray, cost = census_cost(left, right, max_disp, params.census, buf)
+    if penalty_images is not None:
+        gray = to_gray(penalty_images[0])
     t2 = time.perf_counter()
+    if guided:
+        cost = modulate_cost(cost, hints, hint_mask, k, c, inplace=True)
+    t3 = time.perf_counter()
     bits = params.census[0] * params.census[1] - 1  # Hamming costs are <= bits, times <= k if guided
     bound = bits * max(1.0, float(k)) if guided else bits
-    out = sgm_from_cost(cost, params, gray, timings, cost_max=np.ceil(bound))
+    out = sgm_from_cost(cost, params, gray, timings, np.ceil(bound), disp_r, g, m)
     if timings is not None:
-        timings.update(census_cost=t1 - t0, modulate=t2 - t1)
+        timings.update(right_view=t1 - t0, census_cost=t2 - t1, modulate=t3 - t2)
     return out
 
 
 __all__ = [
-    "SGMParams", "sgm", "sgm_from_cost", "modulate_cost", "census_transform", "hamming_cost",
-    "census_cost", "aggregate", "aggregate_halves", "aggregate_numpy", "aggregate_wta", "p2_maps", "winner_takes_all", "lr_check",
-    "fill_invalid", "to_gray", "clear_workspace",
+    "SGMParams", "PRESETS", "RIGHT_VIEWS", "preset_params", "sgm", "right_view_disparity", "hints_to_right",
+    "sgm_from_cost", "modulate_cost", "census_transform", "hamming_cost", "census_cost", "aggregate", "aggregate_halves", "aggregate_numpy", "aggregate_wta", "p2_maps", "winner_takes_all", "lr_check",
+    "fill_invalid", "agrees_with_hints", "to_gray", "clear_workspace",
 ]

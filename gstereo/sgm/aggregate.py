@@ -7,6 +7,14 @@ min_i L_r(p-r, i) + P2(p, r)) - min_i L_r(p-r, i)`` and ``S = sum_r L_r``. A pat
 Directions ``(dy, dx)`` (the predecessor of ``(y, x)`` is ``(y - dy, x - dx)``), in the order
 of the P2 maps: see :data:`DIRECTIONS`. ``aggregate`` (numba) and ``aggregate_numpy`` (the slow
 oracle) share one signature and give the same result.
+
+Threads: the 8 (or 4) paths form two chains, forward (left->right and the three from above)
+and backward (the other four), run on two numba threads (:func:`_chains`); each chain does its
+first half of the rows, then, after one join, the second half, where the other chain's sum
+waits, so no second volume is needed (:func:`_run`). Memory: the cost volume, one sum volume
+and about 3 MB of scratch per chain (W = 1242, D = 128). Results do not depend on the thread
+count (``numba.set_num_threads``, ``NUMBA_NUM_THREADS``): one thread runs the same steps in
+turn; a third thread has nothing to do here.
 """
 
 from __future__ import annotations
@@ -14,12 +22,14 @@ from __future__ import annotations
 from typing import Optional, Tuple
 
 import numpy as np
+from llvmlite import ir
 from numba import njit, prange
-from numba.extending import overload
+from numba.core import cgutils, types
+from numba.extending import intrinsic, overload
 from numba.np.numpy_support import as_dtype
 
 from ..errors import GStereoError
-from .wta import wta_pixel
+from .wta import wta_pixel, wta_pixel_keys
 
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
@@ -56,11 +66,34 @@ def _cast_impl(v, like):
     return lambda v, like: to(v)
 
 
-@njit(cache=True)
+@intrinsic
+def _prefetch(typingctx, arr, i, j, k):
+    """Ask the CPU to fetch the cache line of ``arr[i, j, k]`` (3-D array) ahead of use; no effect
+    on results. The backward chain walks each row right to left, which the hardware prefetcher
+    of some CPUs (AMD Zen) does not follow: there this saves about 15% of the sweeps."""
+
+    def codegen(context, builder, sig, args):
+        aryty = sig.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer2(
+            context, builder, ary.data, cgutils.unpack_tuple(builder, ary.shape),
+            cgutils.unpack_tuple(builder, ary.strides), aryty.layout, list(args[1:]), wraparound=False,
+        )
+        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        # the typed-pointer name; newer LLVMs upgrade it to their opaque-pointer one
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
+                                            "llvm.prefetch.p0i8")
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])  # read, keep in all caches, data
+        return context.get_dummy_value()
+
+    return types.void(arr, i, j, k), codegen
+
+
+@njit(cache=True, parallel=True)
 def _p2_adaptive(gray, dirs, P1, P2, gamma, rounding, out):
     H, W = gray.shape
     ref = out[0, 0, 0]
-    for r in range(8):
+    for r in prange(8):  # one direction per thread at a time
         dy, dx = dirs[r, 0], dirs[r, 1]
         for y in range(H):
             yp = min(max(y - dy, 0), H - 1)  # the border replicates (its P2 is never used)
@@ -70,41 +103,49 @@ def _p2_adaptive(gray, dirs, P1, P2, gamma, rounding, out):
                 out[r, y, x] = _cast(np.rint(v) if rounding else v, ref)
 
 
-@njit(cache=True, fastmath=True)
-def _half(cost, P1, p2, ndir, forward, big, S, fuse, left, right, subpixel, top):
-    """Four (or two) paths in one sweep: forward = left->right plus the paths coming from the
-    row above; backward = right->left plus those from below. Writes their sum into ``S``, or
-    with ``fuse`` adds it to the other half already in ``S`` and runs the winner-takes-all
-    (:func:`gstereo.sgm.wta.wta_pixel`) into ``left``/``right`` (H, W) on the spot: the full
-    sum is never stored. ``top``: a value above every summed cost.
+STORE, ADD, WTA = 0, 1, 2  # what a sweep does with its partial sum: write it, add it, add it + WTA
 
-    One buffer ``B`` holds every path's costs: row ``parity * K + j`` (K = ndir + 1; j < ndir
-    the paths from the previous row, j = ndir the horizontal one) for the current and previous
-    image rows, and a last row whose slot 0 is the all-zero predecessor of a path's first pixel
-    (with P2 = 0 the recurrence then gives ``L = C``). Each slot holds D + 2 entries: the values
-    at 1..D between two sentinels ``big`` that never win a minimum. Arrays are indexed directly,
-    with no helper calls or views: passing an array costs atomic refcount updates, and two
-    threads updating the same array's count serialise on its cache line.
+
+@njit(cache=True, fastmath={"nnan", "ninf", "nsz", "arcp", "afn"})  # no reassociation: fixed float sums
+def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpixel, top, packed,
+           B, M, s, keys, idx, best_q, arg_q, key_q):
+    """Sweep rows ``i0 <= i < i1`` of one chain (row ``i`` from the top when ``forward``, else
+    from the bottom) through its ``ndir + 1`` paths: forward = left->right plus the paths from
+    the row above, backward = right->left plus those from below. At each pixel their sum is
+    written to ``S`` (STORE), added to it (ADD: the other chain stored its own there), or added
+    and handed to the winner-takes-all (WTA), which writes ``left``/``right`` (H, W) on the spot:
+    the full sum is never stored. ``top``: a value above every summed cost.
+
+    Scratch of the chain (kept between calls, so a chain can stop at a row and go on later):
+    ``B`` (2K + 1, W, D + 2) with K = ndir + 1 holds every path's costs, row ``parity * K + j``
+    (j < ndir the paths from the previous row, j = ndir the horizontal one) for the current and
+    previous image rows, and a last row whose slot 0 is the all-zero predecessor of a path's
+    first pixel (with P2 = 0 the recurrence then gives ``L = C``); each slot holds D + 2
+    entries, the values at 1..D between two sentinels ``big`` that never win a minimum. ``M``
+    (2K, W): each slot's minimum. WTA: uint16 sums (``packed``) go through :func:`wta_pixel_keys` (``keys``
+    (D,) uint32, ``idx`` = arange(D) uint32, ``key_q`` (W,) uint32), float32 ones through
+    :func:`wta_pixel` (``s`` (D,), ``best_q`` (W,), ``arg_q`` (W,) int32). Arrays are indexed
+    directly, with no helper calls or views in the pixel loop: passing an array costs atomic
+    refcount updates, and two threads updating the same array's count serialise on its cache line.
     """
     H, W, D = cost.shape
     K = ndir + 1
     Z = 2 * K
     dxs = np.array([0, 1, -1])
     base, hdir, step = (2, 0, 1) if forward else (5, 1, -1)
-    B = np.full((Z + 1, W, D + 2), big, cost.dtype)
-    B[Z, 0, 1 : D + 1] = 0
-    M = np.zeros((Z, W), cost.dtype)  # minimum of each slot
     zero = _cast(0, P1)
-    s = np.empty(D, cost.dtype)
-    best_q = np.empty(W, cost.dtype)
-    arg_q = np.zeros(W, np.int32)
-    for i in range(H):
+    for i in range(i0, i1):
         y = i if forward else H - 1 - i
         cur, prv = (i % 2) * K, ((i + 1) % 2) * K
-        if fuse:
+        if mode == WTA:
             best_q[:] = top
+            key_q[:] = 0xFFFFFFFF
         for t in range(W):
             x = t if forward else W - 1 - t
+            xn = min(max(x + 4 * step, 0), W - 1)  # 4 pixels ahead
+            for q in range(0, D, 32):  # 64-byte lines of uint16 (every other one for float32: enough)
+                _prefetch(cost, y, xn, q)
+                _prefetch(S, y, xn, q)
             for j in range(K):
                 if j == ndir:  # horizontal: predecessor in this row
                     px, pi, r = x - step, cur + j, hdir
@@ -126,36 +167,42 @@ def _half(cost, P1, p2, ndir, forward, big, S, fuse, left, right, subpixel, top)
                     B[oi, x, d + 1] = o
                     m = min(m, o)
                 M[oi, x] = m
-            if fuse:
-                if ndir == 3:
-                    for d in range(D):
-                        s[d] = _cast(S[y, x, d] + B[cur, x, d + 1] + B[cur + 1, x, d + 1]
-                                     + B[cur + 2, x, d + 1] + B[cur + 3, x, d + 1], P1)
-                else:
-                    for d in range(D):
-                        s[d] = _cast(S[y, x, d] + B[cur, x, d + 1] + B[cur + 1, x, d + 1], P1)
-                left[y, x] = wta_pixel(s, x, W, best_q, arg_q, subpixel, not forward)
-            elif ndir == 3:
+            # this chain's sum, in the order v + diagonals + h (float: A + B is the same either way);
+            # with 4 paths the last two terms read the zero slot
+            q2, x2, q3, x3 = (cur + 2, x, cur + 3, x) if ndir == 3 else (Z, 0, Z, 0)
+            if mode == STORE:
                 for d in range(D):
-                    S[y, x, d] = _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1] + B[cur + 2, x, d + 1]
-                                       + B[cur + 3, x, d + 1], P1)
+                    S[y, x, d] = _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1] + B[q2, x2, d + 1] + B[q3, x3, d + 1], P1)
+            elif mode == ADD:
+                for d in range(D):
+                    S[y, x, d] = _cast(S[y, x, d] + _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1] + B[q2, x2, d + 1]
+                                                          + B[q3, x3, d + 1], P1), P1)
+            elif packed:
+                for d in range(D):
+                    v = _cast(S[y, x, d] + _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1] + B[q2, x2, d + 1]
+                                                 + B[q3, x3, d + 1], P1), P1)
+                    keys[d] = np.uint32((np.uint32(v) << np.uint32(16)) | idx[d])
+                left[y, x] = wta_pixel_keys(keys, x, W, key_q, subpixel)
             else:
                 for d in range(D):
-                    S[y, x, d] = _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1], P1)
-        if fuse:
+                    s[d] = _cast(S[y, x, d] + _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1] + B[q2, x2, d + 1]
+                                                    + B[q3, x3, d + 1], P1), P1)
+                left[y, x] = wta_pixel(s, x, W, best_q, arg_q, subpixel, not forward)
+        if mode == WTA:
             for xr in range(W):
-                right[y, xr] = arg_q[W - 1 - xr]
+                right[y, xr] = (key_q[W - 1 - xr] & 0xFFFF) if packed else arg_q[W - 1 - xr]
 
 
 @njit(cache=True, parallel=True)
-def _both_halves(cost, P1, p2, ndir, big, A, B):
-    # two independent sweeps on two threads: one join, no per-row barrier
-    none = np.empty((1, 1), np.float32)
+def _chains(cost, P1, p2, ndir, big, rows, mode, S_fw, S_bw, left, right, subpixel, top, packed,
+            B, M, s, keys, idx, best_q, arg_q, key_q):
+    """Rows ``rows[g, 0] <= i < rows[g, 1]`` of the forward chain (g = 0) and of the backward
+    chain (g = 1), on two threads (one thread: one after the other, same result), into
+    ``S_fw`` and ``S_bw``. The scratch arrays are :func:`_sweep`'s, one per chain along their
+    first axis. One call site: the parallel wrapper compiles the sweep once."""
     for g in prange(2):
-        if g == 0:
-            _half(cost, P1, p2, ndir, True, big, A, False, none, none, False, big)
-        else:
-            _half(cost, P1, p2, ndir, False, big, B, False, none, none, False, big)
+        _sweep(cost, P1, p2, ndir, g == 0, big, rows[g, 0], rows[g, 1], mode, S_fw if g == 0 else S_bw,
+               left, right, subpixel, top, packed, B[g], M[g], s[g], keys[g], idx, best_q[g], arg_q[g], key_q[g])
 
 
 def _check(cost: np.ndarray, P1, p2: np.ndarray, paths: int) -> None:
@@ -196,11 +243,43 @@ def _fits_uint16(cost_max: float, P1: float, p2_max: float, paths: int) -> bool:
     return paths * (cost_max + p2_max + P1) < 65536
 
 
+def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel):
+    """The two path chains on checked inputs. ``split``: each chain first stores its sum over
+    half of the rows into ``S1`` (forward: the top ``ceil(H / 2)``, backward: the others), then,
+    after the join between the two :func:`_chains` calls, goes on over the other half, where
+    the other chain's sum waits, with ``mode`` (ADD or WTA). Without ``split`` each chain
+    stores its sum over all rows, into ``S1`` and ``S2``. Scratch (fresh each call, kept by
+    the chains between their two calls): per chain a (2 ndir + 3) x W x (D + 2) buffer of the
+    cost's dtype (3 MB at W = 1242, D = 128, uint16) plus a few rows. Returns (left, right),
+    (H, W) float32 when ``mode`` is WTA."""
+    H, W, D = cost.shape
+    ndir = 3 if paths == 8 else 1
+    K, dt = ndir + 1, cost.dtype
+    B = np.full((2, 2 * K + 1, W, D + 2), big, dt)
+    B[:, 2 * K, 0, 1 : D + 1] = 0
+    shape = (H, W) if mode == WTA else (1, 1)
+    left, right = np.empty(shape, np.float32), np.empty(shape, np.float32)
+    packed = dt == np.uint16
+    top = np.uint16(0xFFFF) if packed else np.float32(3e38)
+    scratch = (B, np.zeros((2, 2 * K, W), dt), np.empty((2, D), dt), np.empty((2, D), np.uint32),
+               np.arange(D, dtype=np.uint32), np.empty((2, W), dt), np.zeros((2, W), np.int32),
+               np.empty((2, W), np.uint32))
+    m = (H + 1) // 2 if split else H  # rows of the first call, forward and backward chain
+    n = H - m if split else H
+    p1 = dt.type(P1)
+    _chains(cost, p1, p2, ndir, big, np.array([[0, m], [0, n]]), STORE, S1, S1 if split else S2,
+            left, right, False, top, packed, *scratch)
+    if split:
+        _chains(cost, p1, p2, ndir, big, np.array([[m, H], [n, H]]), mode, S1, S1,
+                left, right, bool(subpixel), top, packed, *scratch)
+    return left, right
+
+
 def aggregate_halves(
     cost: np.ndarray, P1, p2: np.ndarray, paths: int = 8, cost_max: Optional[float] = None,
     out: Optional[Tuple[np.ndarray, np.ndarray]] = None,
 ) -> Tuple[np.ndarray, np.ndarray]:
-    """The path costs as two partial sums (forward and backward sweeps, run on two threads);
+    """The path costs as two partial sums (the forward and backward chains, on two threads);
     ``aggregate`` is their sum. Same arguments as :func:`aggregate`; ``cost_max`` (the
     volume's maximum, if the caller knows it) saves a pass for the uint16 overflow check;
     ``out``: two arrays shaped and typed like ``cost`` to write into."""
@@ -208,7 +287,7 @@ def aggregate_halves(
     cost = np.ascontiguousarray(cost)
     A, B = (None, None) if out is None else out
     A, B = _out(A, cost), _out(B, cost)
-    _both_halves(cost, cost.dtype.type(P1), p2, 3 if paths == 8 else 1, big, A, B)
+    _run(cost, P1, p2, paths, big, False, STORE, A, B, False)
     return A, B
 
 
@@ -216,9 +295,10 @@ def aggregate_wta(
     cost: np.ndarray, P1, p2: np.ndarray, paths: int = 8, subpixel: bool = True,
     cost_max: Optional[float] = None, out: Optional[np.ndarray] = None,
 ) -> Tuple[np.ndarray, np.ndarray]:
-    """Aggregation fused with the winner-takes-all: the forward sweep stores its sum, the
-    backward sweep adds its own pixel by pixel and picks the disparities, so the full sum and
-    the second partial sum are never stored (one volume less to write and read back).
+    """Aggregation fused with the winner-takes-all: each chain stores its sum over half of
+    the rows, then adds its own to the other's pixel by pixel over the other half and picks the
+    disparities there, so the full sum and a second partial sum are never stored (one volume
+    less to write and read back). Memory: ``cost`` and ``out``, plus 3 MB of scratch per chain.
 
     Same arguments as :func:`aggregate` (``out``: one array shaped and typed like ``cost``
     for the forward sum). Equal to ``winner_takes_all(aggregate(...), subpixel)``.
@@ -229,18 +309,11 @@ def aggregate_wta(
     big = _prepare(cost, P1, p2, paths, cost_max)
     cost = np.ascontiguousarray(cost)
     A = _out(out, cost)
-    H, W, _ = cost.shape
-    left, right = np.empty((H, W), np.float32), np.empty((H, W), np.float32)
-    ndir = 3 if paths == 8 else 1
-    p1 = cost.dtype.type(P1)
-    top = np.uint16(0xFFFF) if cost.dtype == np.uint16 else np.float32(3e38)
-    _half(cost, p1, p2, ndir, True, big, A, False, left, right, False, top)
-    _half(cost, p1, p2, ndir, False, big, A, True, left, right, bool(subpixel), top)
-    return left, right
+    return _run(cost, P1, p2, paths, big, True, WTA, A, A, subpixel)
 
 
 def aggregate(cost: np.ndarray, P1, p2: np.ndarray, paths: int = 8) -> np.ndarray:
-    """Sum of the path costs ``S = sum_r L_r`` (numba; two sweeps on two threads).
+    """Sum of the path costs ``S = sum_r L_r`` (numba; two chains on two threads, one output volume).
 
     Args:
         cost: (H, W, D) uint16 or float32 matching cost, C-contiguous.
@@ -252,9 +325,11 @@ def aggregate(cost: np.ndarray, P1, p2: np.ndarray, paths: int = 8) -> np.ndarra
         (H, W, D) of the cost's dtype. uint16 needs ``paths * (max C + max P2 + P1) < 65536``
         (else GStereoError; ``gstereo.sgm.sgm_from_cost`` switches to float32 by itself).
     """
-    A, B = aggregate_halves(cost, P1, p2, paths)
-    A += B
-    return A
+    big = _prepare(cost, P1, p2, paths, None)
+    cost = np.ascontiguousarray(cost)
+    S = np.empty_like(cost)
+    _run(cost, P1, p2, paths, big, True, ADD, S, S, False)
+    return S
 
 
 def aggregate_numpy(cost: np.ndarray, P1, p2: np.ndarray, paths: int = 8) -> np.ndarray:

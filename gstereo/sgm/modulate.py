@@ -3,6 +3,7 @@
 The Gaussian lives in :func:`gstereo.guidance.modulate`; this module only gathers the N hinted
 cost rows into a (1, D, 1, N) tensor, calls it with ``kind="dissimilarity"`` and scatters back,
 so unhinted pixels are never touched (modulating the dense volume costs 50x more).
+:func:`hints_to_right` moves hints to the right view, to guide its SGM the same way.
 """
 
 from __future__ import annotations
@@ -57,3 +58,26 @@ def modulate_cost(
         np.clip(np.rint(rows, out=rows), 0, np.iinfo(cost.dtype).max, out=rows)
     flat[idx] = rows.astype(cost.dtype)
     return out
+
+
+def hints_to_right(hints: np.ndarray, hint_mask: np.ndarray):
+    """The same hints seen from the right view: left pixel (y, x) with disparity g becomes right
+    pixel (y, round(x - g)) with disparity g, so the right-view SGM is guided consistently.
+
+    Where several hints land on one right pixel the largest disparity (the nearer surface, which
+    occludes the others) wins; hints that land left of the image are dropped.
+
+    Args: hints (H, W) float32 px; hint_mask (H, W) bool.
+    Returns: (hints_right, mask_right), (H, W) float32 px and bool, on the right image's grid.
+    """
+    if hints.shape != hint_mask.shape or hints.ndim != 2:
+        raise GStereoError(f"hints {hints.shape} and mask {hint_mask.shape} must be equal (H, W) maps")
+    ys, xs = np.nonzero(hint_mask)
+    g = hints[ys, xs].astype(np.float32)
+    xr = np.rint(xs - g).astype(np.int64)
+    keep = xr >= 0
+    ys, xr, g = ys[keep], xr[keep], g[keep]
+    best = np.full(hints.shape, -1.0, np.float32)  # hints are >= 0 (check_hints)
+    np.maximum.at(best, (ys, xr), g)  # the largest disparity wins
+    mask = best >= 0
+    return np.where(mask, best, np.float32(0)), mask

@@ -1,4 +1,5 @@
-"""Post-processing: left-right consistency check and filling of invalid pixels (dense output)."""
+"""Post-processing: left-right consistency check, the hints that vouch for pixels, and filling of
+invalid pixels (dense output)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,8 @@ def _lr(left, right, tol):
     ok = np.zeros((H, W), np.bool_)
     for y in range(H):
         for x in range(W):
+            if not np.isfinite(left[y, x]):  # e.g. not unique
+                continue
             xr = x - int(left[y, x] + 0.5)
             if xr >= 0 and abs(left[y, x] - right[y, xr]) <= tol:
                 ok[y, x] = True
@@ -25,7 +28,7 @@ def lr_check(left: np.ndarray, right: np.ndarray, tol: float = 1.0) -> np.ndarra
     """Left-right consistency: (H, W) bool, True where ``|D_L(x) - D_R(x - round(D_L(x)))| <= tol``.
 
     ``left``, ``right``: (H, W) float32 disparities (px) of the two views, same grid.
-    Pixels whose match falls outside the right image are invalid.
+    Pixels whose match falls outside the right image, or with a NaN on either side, are invalid.
     """
     if left.shape != right.shape or left.ndim != 2:
         raise GStereoError(f"left/right disparities must be equal (H, W) maps, got {left.shape} and {right.shape}")
@@ -68,3 +71,43 @@ def fill_invalid(disp: np.ndarray, valid: np.ndarray) -> np.ndarray:
     if disp.shape != valid.shape or disp.ndim != 2:
         raise GStereoError(f"disparity and validity must be equal (H, W) maps, got {disp.shape} and {valid.shape}")
     return _fill(disp.astype(np.float32), valid.astype(np.bool_))
+
+
+@njit(cache=True)
+def _agree(disp, ys, xs, g, radius, tol):
+    H, W = disp.shape
+    near = np.full((H, W), np.inf, np.float32)  # squared distance to the nearest hint
+    val = np.zeros((H, W), np.float32)  # that hint's disparity
+    r2 = radius * radius
+    for i in range(ys.shape[0]):
+        for y in range(max(ys[i] - radius, 0), min(ys[i] + radius + 1, H)):
+            for x in range(max(xs[i] - radius, 0), min(xs[i] + radius + 1, W)):
+                d2 = np.float32((y - ys[i]) ** 2 + (x - xs[i]) ** 2)
+                if d2 <= r2 and d2 < near[y, x]:
+                    near[y, x] = d2
+                    val[y, x] = g[i]
+    ok = np.zeros((H, W), np.bool_)
+    for y in range(H):
+        for x in range(W):
+            ok[y, x] = near[y, x] <= r2 and abs(disp[y, x] - val[y, x]) <= tol
+    return ok
+
+
+def agrees_with_hints(
+    disp: np.ndarray, hints: np.ndarray, hint_mask: np.ndarray, radius: int = 0, tol: float = 1.0
+) -> np.ndarray:
+    """(H, W) bool: True where ``disp`` is within ``tol`` px of the nearest hint, if that hint is
+    at most ``radius`` px away (Euclidean; 0 = the hinted pixel itself). Such pixels are kept
+    through the LR check: the hint vouches for them where the right view cannot (occlusions,
+    weak texture). Only the nearest hint counts (ties: the first in raster order); on the shared
+    KITTI and Middlebury frames that beat "any hint in the window" (Middlebury bad-2 5.40 vs 5.67).
+
+    Args: disp (H, W) float32 px (NaN never agrees); hints (H, W) px; hint_mask (H, W) bool.
+    """
+    if disp.shape != hints.shape or disp.shape != hint_mask.shape or disp.ndim != 2:
+        raise GStereoError(f"disparity {disp.shape}, hints {hints.shape} and mask {hint_mask.shape} must be equal (H, W) maps")
+    if radius < 0:
+        raise GStereoError(f"radius must be >= 0, got {radius}")
+    ys, xs = np.nonzero(hint_mask)
+    return _agree(disp.astype(np.float32), ys.astype(np.int64), xs.astype(np.int64),
+                  hints[ys, xs].astype(np.float32), int(radius), float(tol))

@@ -1,5 +1,6 @@
 """Winner-takes-all on an aggregated volume: left disparity with sub-pixel refinement, and the
-right-view disparity read from the same volume (``S_R(x, d) = S_L(x + d, d)``)."""
+right-view disparity read from the same volume (``S_R(x, d) = S_L(x + d, d)``); optionally
+rSGM's uniqueness test and equiangular sub-pixel fit."""
 
 from __future__ import annotations
 
@@ -51,6 +52,31 @@ def wta_pixel(s, x, W, best_q, arg_q, subpixel, descending):
     return f
 
 
+@njit(cache=True, fastmath=True)
+def wta_pixel_keys(k, x, W, key_q, subpixel):
+    """:func:`wta_pixel` for uint16 costs packed as uint32 keys ``k[d] = s[d] << 16 | d``
+    (D,): one unsigned minimum picks the lowest cost and, among equal ones, the smaller d, for
+    the left pixel and for each right pixel ``key_q[q]`` (W,) uint32, in either visiting order
+    (the caller fills ``key_q`` with 0xFFFFFFFF first; right disparity = ``key_q & 0xFFFF``).
+    No select, no masked store: about 4x faster than :func:`wta_pixel`. Same result."""
+    D = k.shape[0]
+    b = k[0]
+    for d in range(1, D):
+        b = min(b, k[d])
+    bd = np.int64(b & np.uint32(0xFFFF))
+    base = W - 1 - x
+    for d in range(min(D, x + 1)):
+        q = np.uint64(base + d)  # unsigned: no wraparound code, contiguous SIMD access
+        key_q[q] = min(key_q[q], k[d])
+    f = np.float32(bd)
+    if subpixel and 0 < bd < D - 1:
+        a, c = np.float32(k[bd - 1] >> np.uint32(16)), np.float32(k[bd + 1] >> np.uint32(16))
+        den = a - 2 * np.float32(b >> np.uint32(16)) + c
+        if den > 0:
+            f += (a - c) / (2 * den)
+    return f
+
+
 @njit(cache=True, fastmath=True, parallel=True)
 def _wta(S, S2, two, subpixel):
     H, W, D = S.shape
@@ -74,26 +100,90 @@ def _wta(S, S2, two, subpixel):
     return left, right
 
 
+@njit(cache=True, inline="always")
+def _offset(a, b, c, equiangular):
+    """Sub-pixel offset (px, within [-0.5, 0.5]) of a minimum ``b`` between neighbours ``a``
+    (d - 1) and ``c`` (d + 1): parabola, or equiangular lines (rSGM's default fit)."""
+    if equiangular:
+        den = max(a - b, c - b)
+        return (a - c) / (2 * den) if den > 0 else np.float32(0)
+    den = a - 2 * b + c
+    return (a - c) / (2 * den) if den > 0 else np.float32(0)
+
+
+@njit(cache=True, fastmath=True, parallel=True)
+def _wta_unique(S, S2, two, subpixel, equiangular, uniqueness):
+    H, W, D = S.shape
+    left = np.empty((H, W), np.float32)
+    right = np.empty((H, W), np.float32)
+    nan = np.float32(np.nan)
+    for y in prange(H):
+        s = np.empty((W, D), np.float32)
+        for x in range(W):
+            for d in range(D):
+                s[x, d] = np.float32(S[y, x, d] + S2[y, x, d]) if two else np.float32(S[y, x, d])
+        for x in range(W):
+            b, bd, sb, sd = np.float32(np.inf), 0, np.float32(np.inf), 0
+            for d in range(D):
+                v = s[x, d]
+                if v < b:
+                    sb, sd, b, bd = b, bd, v, d
+                elif v < sb:
+                    sb, sd = v, d
+            if b > uniqueness * sb and abs(bd - sd) >= 2:
+                left[y, x] = nan
+                continue
+            f = np.float32(bd)
+            if subpixel and 0 < bd < D - 1:
+                f += _offset(s[x, bd - 1], b, s[x, bd + 1], equiangular)
+            left[y, x] = f
+        for xr in range(W):  # right view: S_R(xr, d) = S_L(xr + d, d)
+            b, bd, sb, sd = np.float32(np.inf), 0, np.float32(np.inf), 0
+            for d in range(min(D, W - xr)):
+                v = s[xr + d, d]
+                if v < b:
+                    sb, sd, b, bd = b, bd, v, d
+                elif v < sb:
+                    sb, sd = v, d
+            right[y, xr] = nan if b > uniqueness * sb and abs(bd - sd) >= 2 else np.float32(bd)
+    return left, right
+
+
+FITS = ("parabola", "equiangular")
+
+
 def winner_takes_all(
-    S: np.ndarray, subpixel: bool = True, S2: Optional[np.ndarray] = None
+    S: np.ndarray, subpixel: bool = True, S2: Optional[np.ndarray] = None,
+    fit: str = "parabola", uniqueness: float = 1.0,
 ) -> Tuple[np.ndarray, np.ndarray]:
     """Disparities of minimum aggregated cost.
 
     Args:
         S: (H, W, D) aggregated cost (uint16 or float32).
-        subpixel: refine the left disparity with a parabola through the minimum and its two
-            neighbours (offset within (-0.5, 0.5) px; none at d = 0 or D - 1).
+        subpixel: refine the left disparity through the minimum and its two neighbours
+            (offset within [-0.5, 0.5] px; none at d = 0 or D - 1).
         S2: optional second partial sum of the same shape (:func:`aggregate_halves`); the
             volume used is ``S + S2``, summed on the fly.
+        fit: ``"parabola"`` or ``"equiangular"`` (rSGM's: two lines of equal opposite slope).
+        uniqueness: a winner is kept only if its cost is <= ``uniqueness`` x the second
+            lowest cost, or that second one is its neighbour (|d - d2| < 2); rSGM uses 0.95.
+            1.0 keeps every pixel.
 
     Returns:
-        (left, right): (H, W) float32 px. ``right`` is integer-valued, the argmin over d of
-        ``S[y, x + d, d]`` (d < W - x), used by the left-right consistency check.
+        (left, right): (H, W) float32 px, NaN where not unique. ``right`` is integer-valued,
+        the argmin over d of ``S[y, x + d, d]`` (d < W - x), used by the left-right check.
     """
     if S.ndim != 3 or S.shape[2] < 2:
         raise GStereoError(f"aggregated cost must be (H, W, D) with D >= 2, got {S.shape}")
     if S2 is not None and (S2.shape != S.shape or S2.dtype != S.dtype):
         raise GStereoError(f"partial sums differ: {S.shape} {S.dtype} vs {S2.shape} {S2.dtype}")
+    if fit not in FITS:
+        raise GStereoError(f"sub-pixel fit must be one of {', '.join(FITS)}, got {fit!r}")
+    if not 0.0 < uniqueness <= 1.0:
+        raise GStereoError(f"uniqueness must be in (0, 1], got {uniqueness}")
     two = S2 is not None
     S = np.ascontiguousarray(S)
-    return _wta(S, np.ascontiguousarray(S2) if two else S, two, bool(subpixel))
+    S2 = np.ascontiguousarray(S2) if two else S
+    if fit == "parabola" and uniqueness >= 1.0:
+        return _wta(S, S2, two, bool(subpixel))
+    return _wta_unique(S, S2, two, bool(subpixel), fit == "equiangular", np.float32(uniqueness))

@@ -1,14 +1,14 @@
 """Training data: random crops of a gstereo dataset with hints sampled from GT on the fly.
 
 Every random choice of a sample (crop corner, hint pixels) comes from a generator seeded by
-``(seed, epoch, index)``, so a pair looks the same whatever the worker, the rank or a resume,
-and differs from epoch to epoch. The sampler is PyTorch's ``DistributedSampler`` (one replica
+``(seed, dataset, pair name, epoch)`` (:func:`gstereo.hints.pair_seed`), so a pair looks the same
+whatever the worker, the rank, a resume or its position in a subset, and differs from epoch to epoch. The sampler is PyTorch's ``DistributedSampler`` (one replica
 when not distributed) that can skip the batches an interrupted epoch already used.
 """
 
 from __future__ import annotations
 
-from typing import Dict, Iterator, Optional, Tuple
+from typing import Any, Dict, Iterator, Optional, Tuple
 
 import numpy as np
 import torch
@@ -16,7 +16,7 @@ from torch.utils.data import Dataset, DistributedSampler
 
 from ..datasets.base import StereoDataset, StereoSample
 from ..errors import GStereoError
-from ..hints import sample_from_gt
+from ..hints import pair_seed, sample_from_gt
 
 # The paper's hint densities (Sec. 4.1): SceneFlow 5% of the whole image; KITTI 15% of the
 # image, then pixels without GT are dropped (about 5% of the area where KITTI has GT).
@@ -66,6 +66,8 @@ class TrainPairs(Dataset):
             GT are dropped); ``None`` or 0 gives no hints (all-zero ``hint_mask``).
         seed: base seed of crops and hints.
         augment: apply :func:`photometric` (colour changes and noise) to every pair.
+        vpp: :class:`gstereo.vpp.VPPParams` to paint the hints into the crops (VPP training); items
+            then also hold ``context``, the unpainted left crop (same augmentation as ``left``).
         cache: keep every pair in memory after its first read (small or procedural datasets,
             whose pairs are slow to render; one copy per DataLoader worker).
 
@@ -82,6 +84,7 @@ class TrainPairs(Dataset):
         seed: int = 0,
         cache: bool = False,
         augment: bool = False,
+        vpp: Optional[Any] = None,
     ) -> None:
         if len(dataset) == 0:
             raise GStereoError(f"dataset {getattr(dataset, 'name', '?')} has no pairs to train on")
@@ -92,6 +95,7 @@ class TrainPairs(Dataset):
         self.density = density or 0.0
         self.seed = int(seed)
         self.augment = bool(augment)
+        self.vpp = vpp
         self.epoch = 0
         self._cache: Optional[Dict[int, StereoSample]] = {} if cache else None
 
@@ -107,7 +111,8 @@ class TrainPairs(Dataset):
             s = self.dataset[i]
         else:
             s = self._cache.get(i) or self._cache.setdefault(i, self.dataset[i])
-        rng = np.random.default_rng([self.seed, self.epoch, int(i)])
+        rng = np.random.default_rng(
+            [pair_seed(self.seed, str(getattr(self.dataset, 'name', '')), s.name), self.epoch])
         ch, cw = self.crop
         left, right = _pad_to(s.left, ch, cw), _pad_to(s.right, ch, cw)
         disp = _pad_to(s.disp.astype(np.float32), ch, cw)
@@ -125,9 +130,21 @@ class TrainPairs(Dataset):
         def img(a: np.ndarray) -> torch.Tensor:  # HxWx3 float [0, 1] -> 3xHxW
             return torch.from_numpy(np.ascontiguousarray(a.transpose(2, 0, 1))).float()
 
+        context = None
+        if self.vpp is not None:
+            from ..vpp import paint
+
+            context = left.astype(np.float32) / 255.0
+            left, right = paint(np.ascontiguousarray(left), np.ascontiguousarray(right), hints, mask, self.vpp,
+                                seed=int(rng.integers(2**63)))
         left, right = left.astype(np.float32) / 255.0, right.astype(np.float32) / 255.0
         if self.augment:  # drawn after the crop and the hints: those stay as without augmentation
+            state = rng.bit_generator.state
             left, right = photometric(left, right, rng)
+            if context is not None:  # the same draws: the context gets the left view's transform
+                twin = np.random.default_rng()
+                twin.bit_generator.state = state
+                context = photometric(context, context, twin)[0]
 
         def plane(a: np.ndarray) -> torch.Tensor:  # HxW -> 1xHxW
             return torch.from_numpy(np.ascontiguousarray(a))[None]
@@ -137,6 +154,7 @@ class TrainPairs(Dataset):
             "disp": plane(disp), "valid": plane(valid),
             "hints": plane(hints.astype(np.float32)), "hint_mask": plane(mask.astype(bool)),
             "index": torch.tensor(int(i)),
+            **({"context": img(context)} if context is not None else {}),
         }
 
 

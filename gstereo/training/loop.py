@@ -4,8 +4,10 @@ One process or many (``torchrun``: DistributedDataParallel + DistributedSampler)
 ``<out>/checkpoint.pt`` holds the weights (``state_dict``, loadable like any gstereo checkpoint)
 with the model name and cfg, the guide mode, the recipe, the data, the metrics, and everything a
 resume needs: optimizer, scheduler, grad scaler, epoch / step / position inside the epoch, and the
-RNG states. Crops and hints depend only on ``(seed, epoch, index)``, so N steps straight and
-N/2 + resume N/2 give the same weights.
+RNG states. Crops and hints depend only on ``(seed, dataset, pair name, epoch)``, so N steps straight
+and N/2 + resume N/2 give the same weights. A batch without a pixel of valid GT is skipped (counted
+in the metrics); a whole epoch of them stops the run with an error. Scalars go to
+``<out>/train_log.csv`` (and TensorBoard when installed) every ``log_every`` steps.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 import torch
@@ -25,16 +27,23 @@ from torch.utils.data import DataLoader
 from .. import __version__
 from ..errors import GStereoError
 from ..networks.checkpoints import load_checkpoint, load_state, save_checkpoint
+from ..precision import bf16_native
 from . import distributed as D
 from .data import ResumableSampler, TrainPairs, default_density
-from .losses import disparity_loss, epe
+from .logs import ScalarLog
+from .losses import disparity_loss, epe, loss_mask
 from .recipes import Recipe, get_recipe
 
 GUIDES = ("none", "train")
 CHECKPOINT = "checkpoint.pt"
+PLAIN_LINE_S = 30.0  # off a terminal, a progress line at least this often
+# on_step(step, total_steps, loss, epe px, pairs/s): a caller's progress display (the experiment runner)
+StepFn = Callable[[int, int, float, float, float], None]
 # Keys of TrainConfig that must match to resume a run (the rest may change: length, time cap...).
 _RESUME_KEYS = ("model", "model_kwargs", "dataset", "data_root", "split", "dataset_kwargs", "recipe",
-                "guide", "density", "k", "c", "init", "batch_size", "lr", "crop", "seed")
+                "guide", "density", "k", "c", "init", "batch_size", "lr", "crop", "seed", "guidance", "vpp")
+# Values of resume keys added later, for checkpoints saved before them.
+_RESUME_DEFAULTS: Dict[str, Any] = {"guidance": "modulation", "vpp": {}}
 
 
 @dataclass
@@ -45,9 +54,15 @@ class TrainConfig:
     ``density`` of the image, pixels without GT dropped; ``None`` = the paper's 5%, KITTI 15%),
     modulating with ``k``, ``c`` (full-resolution px). ``init``: checkpoint whose weights start the
     run (fine-tuning). ``epochs`` / ``steps`` / ``batch_size`` / ``lr`` / ``crop`` override the
-    recipe; ``max_minutes`` stops (and saves) early. ``amp`` ``None`` = the recipe's default.
+    recipe; ``max_minutes`` stops (and saves) early. ``amp`` ``None`` = the recipe's default, where
+    bf16 is native (:func:`gstereo.precision.bf16_native`; float32 on CPUs that emulate it).
     ``resume``: continue ``<out>/checkpoint.pt`` when it exists (a finished run returns at once).
     ``save_every``: steps between checkpoints (0: only at the end). ``threads``: torch CPU threads.
+    ``guidance``: ``modulation`` (the hints modulate the network's volume, -gd-tr) or ``vpp`` (they
+    are painted into the crops, :mod:`gstereo.vpp` with the ``vpp`` options, -vpp-tr; needs ``guide``
+    ``train``).
+    ``log_every``: steps between scalar rows (CSV, TensorBoard, plain lines off a terminal; ``None``:
+    about 20 per run, at most every 10 steps). ``progress``: the trainer's own bar / lines.
     ``cache``: keep pairs in memory after their first read (``None``: only for ``synthetic``,
     whose pairs are rendered, not read).
     """
@@ -63,6 +78,8 @@ class TrainConfig:
     density: Optional[float] = None
     k: float = 10.0
     c: float = 1.0
+    guidance: str = "modulation"
+    vpp: Dict[str, Any] = field(default_factory=dict)
     init: Optional[str] = None
     out: str = "runs/train"
     epochs: Optional[int] = None
@@ -79,6 +96,7 @@ class TrainConfig:
     cache: Optional[bool] = None
     save_every: int = 100
     threads: Optional[int] = None
+    log_every: Optional[int] = None
     progress: bool = True
 
     def to_dict(self) -> Dict[str, Any]:
@@ -87,11 +105,14 @@ class TrainConfig:
         return d
 
 
-def train(cfg: TrainConfig) -> Path:
-    """Train (or resume, or return a finished run) and return the path of its checkpoint."""
+def train(cfg: TrainConfig, on_step: Optional[StepFn] = None) -> Path:
+    """Train (or resume, or return a finished run) and return the path of its checkpoint.
+
+    ``on_step`` is called after every optimiser step (rank 0), for a caller's own progress display.
+    """
     trainer = Trainer(cfg)
     try:
-        return trainer.fit()
+        return trainer.fit(on_step)
     finally:
         D.cleanup(trainer.info)
 
@@ -133,7 +154,15 @@ class Trainer:
             raise GStereoError(f"--guide must be one of {', '.join(GUIDES)} for training, got {cfg.guide!r}")
         if cfg.density is not None and not 0.0 < cfg.density <= 1.0:
             raise GStereoError(f"hint density must be in (0, 1], got {cfg.density}")
-        for key in ("epochs", "steps", "batch_size"):
+        from ..vpp import VPPParams, check_guidance
+
+        check_guidance(cfg.guidance)
+        if cfg.guidance == "vpp" and cfg.guide != "train":
+            raise GStereoError("--guidance vpp in training paints hints into the crops: it needs --guide train")
+        if cfg.guidance != "vpp" and cfg.vpp:
+            raise GStereoError(f"VPP options {sorted(cfg.vpp)} given with --guidance modulation")
+        vpp = VPPParams.from_dict(cfg.vpp) if cfg.guidance == "vpp" else None
+        for key in ("epochs", "steps", "batch_size", "log_every"):
             v = getattr(cfg, key)
             if v is not None and v <= 0:
                 raise GStereoError(f"--{key.replace('_', '-')} must be > 0, got {v}")
@@ -166,7 +195,7 @@ class Trainer:
         self.crop = tuple(cfg.crop) if cfg.crop else tuple(self.recipe.crop)
         cache = cfg.dataset == "synthetic" if cfg.cache is None else cfg.cache
         self.pairs = TrainPairs(dataset, self.crop, self.density, seed=cfg.seed, cache=cache,
-                                augment=self.recipe.augment)
+                                augment=self.recipe.augment, vpp=vpp)
         self.sampler = ResumableSampler(self.pairs, self.info.world_size, self.info.rank, seed=cfg.seed)
         self.batch = cfg.batch_size or self.recipe.batch_size
         self.steps_per_epoch = self.sampler.num_samples // self.batch
@@ -178,7 +207,7 @@ class Trainer:
         self.total_steps = self._total_steps()
 
         lr = cfg.lr or self.recipe.lr
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=lr, betas=self.recipe.betas,
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=lr, betas=self.recipe.betas, eps=self.recipe.eps,
                                     weight_decay=self.recipe.weight_decay)
         spe = self.steps_per_epoch
         self.sched = torch.optim.lr_scheduler.LambdaLR(self.opt, lambda s: self.recipe.lr_factor(s, spe))
@@ -193,6 +222,7 @@ class Trainer:
             self.model = DDP(self.net, device_ids=ids)
 
         self.step = self.epoch = self.pos = 0
+        self.skipped = 0  # batches without valid GT, over the whole run
         self.seconds = 0.0
         self.history: List[Dict[str, float]] = []
         self.metrics: Dict[str, float] = {}
@@ -217,6 +247,8 @@ class Trainer:
         return r.steps if r.steps else r.epochs * self.steps_per_epoch
 
     def _amp_dtype(self) -> Optional[torch.dtype]:
+        if self.amp and self.cfg.amp is None and not bf16_native(str(self.info.device)):
+            self.amp = False  # the recipe's bf16 default, on a CPU that only emulates bf16 (much slower)
         if not self.amp:
             return None
         if self.info.device.type == "cuda" and not torch.cuda.is_bf16_supported():
@@ -230,7 +262,7 @@ class Trainer:
         st = load_state(self.ckpt_path)
         saved = st.get("train_config", {})
         mine = self.cfg.to_dict()
-        diff = [k for k in _RESUME_KEYS if saved.get(k) != mine.get(k)]
+        diff = [k for k in _RESUME_KEYS if saved.get(k, _RESUME_DEFAULTS.get(k)) != mine.get(k)]
         if diff:
             raise GStereoError(
                 f"cannot resume {self.ckpt_path}: it was trained with different "
@@ -242,17 +274,24 @@ class Trainer:
         self.scaler.load_state_dict(st["scaler"])
         self.step, self.epoch, self.pos = st["step"], st["epoch"], st["position"]
         self.seconds = st["metrics"].get("seconds", 0.0)
+        self.skipped = int(st["metrics"].get("skipped_batches", 0))
         self.history = list(st["metrics"].get("history", []))
         self.metrics = dict(st["metrics"])
         _set_rng_state(st["rng"])
 
     # -- training --------------------------------------------------------------------------------
-    def train_step(self, batch: Dict[str, torch.Tensor]) -> Tuple[float, float]:
-        """One optimiser step on a batch; returns (loss, EPE px of the final output)."""
+    def train_step(self, batch: Dict[str, torch.Tensor]) -> Optional[Tuple[float, float]]:
+        """One optimiser step on a batch; returns (loss, EPE px of the final output), or None (no
+        step) when no pixel of the batch has valid GT on any rank."""
         dev = self.info.device
         b = {k: v.to(dev, non_blocking=True) for k, v in batch.items()}
+        supervised = loss_mask(b["disp"], b["valid"], self.maxdisp).sum().to(torch.float64)
+        if float(D.all_reduce_mean(supervised, self.info)) == 0.0:
+            return None
         kw = {}
-        if self.cfg.guide == "train":
+        if self.cfg.guide == "train" and self.cfg.guidance == "vpp":  # hints are in the painted crops
+            kw = {"context": b["context"]} if getattr(self.net, "context_from_original", False) else {}
+        elif self.cfg.guide == "train":
             kw = dict(hints=b["hints"], valid=b["hint_mask"].float(), k=self.cfg.k, c=self.cfg.c)
         self.model.train()
         with torch.autocast(dev.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp):
@@ -276,17 +315,18 @@ class Trainer:
         up = torch.tensor(float(time.monotonic() - t0 >= 60.0 * self.cfg.max_minutes))
         return bool(D.all_reduce_mean(up, self.info) > 0)
 
-    def fit(self) -> Path:
+    def fit(self, on_step: Optional[StepFn] = None) -> Path:
         """Train until ``total_steps`` or the time cap; checkpoint on the way; return its path."""
         if self.info.is_main:
             self.out.mkdir(parents=True, exist_ok=True)
         if self.step >= self.total_steps:
             return self.ckpt_path
         t0, start = time.monotonic(), self.step
-        log_every = max(1, min(10, self.total_steps // 20))
+        log_every = self.cfg.log_every or max(1, min(10, self.total_steps // 20))
         window: List[Tuple[float, float]] = []
         bar = _Bar(self.info.is_main and self.cfg.progress, self.total_steps, self.step, self._title())
-        stopped = False
+        log = ScalarLog(self.out, self.step) if self.info.is_main else None
+        stopped, empty_run = False, 0  # empty_run: batches in a row without valid GT
         try:
             with bar:
                 while self.step < self.total_steps and not stopped:
@@ -296,17 +336,30 @@ class Trainer:
                                         num_workers=self.cfg.num_workers,
                                         pin_memory=self.info.device.type == "cuda")
                     for batch in loader:
-                        loss, err = self.train_step(batch)
-                        window.append((loss, err))
-                        self.step += 1
+                        out = self.train_step(batch)
                         self.pos += 1
                         if self.pos >= self.steps_per_epoch:
                             self.epoch, self.pos = self.epoch + 1, 0
+                        if out is None:
+                            self.skipped += 1
+                            empty_run += 1
+                            if empty_run >= self.steps_per_epoch:
+                                raise GStereoError(
+                                    f"{self.cfg.dataset}: no batch of a whole epoch ({empty_run} batches) has a pixel "
+                                    f"of valid GT in (0, {self.maxdisp:g}) px: nothing to train on (check the GT "
+                                    f"files, --data-opt and the network's max disparity)")
+                            continue
+                        empty_run = 0
+                        loss, err = out
+                        window.append((loss, err))
+                        self.step += 1
                         now = time.monotonic()
                         rate = (self.step - start) * self.batch * self.info.world_size / max(now - t0, 1e-9)
                         bar.update(self.step, loss, err, rate)
+                        if on_step is not None and self.info.is_main:
+                            on_step(self.step, self.total_steps, loss, err, rate)
                         if self.step % log_every == 0 or self.step == self.total_steps:
-                            self._log(window, now - t0)
+                            self._log(window, now - t0, start, log)
                             bar.line(self.step, self.history[-1])
                             window = []
                         if self.cfg.save_every and self.step % self.cfg.save_every == 0:
@@ -314,11 +367,14 @@ class Trainer:
                         if self.step >= self.total_steps or self._time_up(t0):
                             stopped = True
                             break
+            if window:
+                self._log(window, time.monotonic() - t0, start, log)
         except KeyboardInterrupt:
             self.save(time.monotonic() - t0, finished=False)
             raise
-        if window:
-            self._log(window, time.monotonic() - t0)
+        finally:
+            if log is not None:
+                log.close()
         self.save(time.monotonic() - t0, finished=self.step >= self.total_steps)
         return self.ckpt_path
 
@@ -326,12 +382,18 @@ class Trainer:
         g = f"guided {self.density:.0%}" if self.density else "unguided"
         return f"{self.cfg.model} {self.cfg.dataset} {self.cfg.recipe} ({g})"
 
-    def _log(self, window: List[Tuple[float, float]], elapsed: float) -> None:
+    def _log(self, window: List[Tuple[float, float]], elapsed: float, start: int, log: Optional[ScalarLog]) -> None:
+        """Mean loss / EPE of the steps since the last row -> ``history`` and the scalar log."""
         loss = float(np.mean([w[0] for w in window]))
         err = float(np.mean([w[1] for w in window]))
         t = D.all_reduce_mean(torch.tensor([loss, err], dtype=torch.float64), self.info)
         self.history.append({"step": self.step, "loss": float(t[0]), "epe": float(t[1]),
                              "seconds": round(self.seconds + elapsed, 2)})
+        if log is not None:
+            sps = (self.step - start) / elapsed if elapsed > 0 else None
+            log.write(dict(self.history[-1], epoch=self.epoch, lr=self.opt.param_groups[0]["lr"], steps_per_s=sps,
+                           pairs_per_s=sps * self.batch * self.info.world_size if sps else None,
+                           skipped_batches=self.skipped))
 
     def save(self, elapsed: float, finished: bool) -> None:
         """Write ``<out>/checkpoint.pt`` atomically (rank 0 only; other ranks wait)."""
@@ -342,6 +404,7 @@ class Trainer:
                 "loss": last.get("loss"), "epe": last.get("epe"), "seconds": seconds,
                 "steps_per_s": self.step / seconds if seconds > 0 else None,
                 "pairs_per_s": self.step * self.batch * self.info.world_size / seconds if seconds > 0 else None,
+                "skipped_batches": self.skipped,
                 "history": self.history,
             }
             state = {
@@ -364,7 +427,7 @@ class Trainer:
                 "scheduler": self.sched.state_dict(),
                 "scaler": self.scaler.state_dict(),
                 "rng": _rng_state(),
-                "gstereo_version": __version__, "torch_version": torch.__version__,
+                "gstereo_version": __version__, "torch_version": str(torch.__version__),
                 "saved_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             }
             save_checkpoint(self.ckpt_path, self.net, self.opt, **state)
@@ -375,7 +438,7 @@ class _Bar:
     """A rich progress bar with loss, EPE and throughput (rank 0); plain log lines off a terminal."""
 
     def __init__(self, enabled: bool, total: int, done: int, title: str) -> None:
-        self.enabled = enabled
+        self.enabled, self.total, self.last = enabled, total, time.monotonic()
         self.progress = None
         if not enabled:
             return
@@ -408,8 +471,15 @@ class _Bar:
     def update(self, step: int, loss: float, err: float, rate: float) -> None:
         if self.progress is not None:
             self.progress.update(self.task, completed=step, loss=loss, epe=err, rate=rate)
+        elif self.enabled and time.monotonic() - self.last >= PLAIN_LINE_S:
+            self._print(f"step {step}/{self.total}: loss {loss:.4f} epe {err:.3f}px {rate:.2f} pairs/s")
 
     def line(self, step: int, rec: Dict[str, float]) -> None:
+        """Off a terminal: one plain line per scalar row (``log_every`` steps)."""
         if self.enabled and not self.live:
-            self.console.print(f"step {step}: loss {rec['loss']:.4f} epe {rec['epe']:.3f}px "
-                               f"({rec['seconds']:.0f} s)")
+            self._print(f"step {step}/{self.total}: loss {rec['loss']:.4f} epe {rec['epe']:.3f}px "
+                        f"({rec['seconds']:.0f} s)")
+
+    def _print(self, text: str) -> None:
+        self.console.print(text, highlight=False)
+        self.last = time.monotonic()

@@ -2,8 +2,10 @@
 
 A recipe fixes the optimiser, the learning-rate schedule, the loss, the crop and the batch;
 :class:`~gstereo.training.loop.TrainConfig` names one and may override its length, batch or lr.
-Sources: ``shared/reference/PROTOCOLS.md`` (PSMNet and iResNet references) and the paper, Sec. 4.1
-("10 epochs for PSMNet and 650k iterations for iResNet ... batch size of 3 used for PSMNet").
+Every number of the paper recipes comes with the sentence (or the official code) it is taken from:
+the paper is Poggi et al., CVPR 2019 (``shared/paper/guided_stereo_matching.tex``), PSMNet is
+JiaRenChang/PSMNet (``main.py``, ``finetune.py``), iResNet is leonzfa/iResNet (Caffe solvers under
+``models/ROB_training``); ``shared/reference/PROTOCOLS.md`` collects them.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ class Recipe:
     """One training schedule.
 
     Attributes:
-        lr: base learning rate of Adam; ``betas`` and ``weight_decay`` as in ``torch.optim.Adam``.
+        lr: base learning rate of Adam; ``betas``, ``eps`` and ``weight_decay`` as in ``torch.optim.Adam``.
         epochs / steps: default length (one of them; ``steps`` wins when both are set).
         milestones: ``((at, factor), ...)``: from ``at`` on the lr is multiplied by ``factor``
             (factors compound), counted in ``unit`` (``"epoch"`` or ``"step"``).
@@ -40,6 +42,7 @@ class Recipe:
     description: str
     lr: float
     betas: Tuple[float, float] = (0.9, 0.999)
+    eps: float = 1e-8
     weight_decay: float = 0.0
     epochs: Optional[int] = None
     steps: Optional[int] = None
@@ -76,28 +79,49 @@ def _add(recipe: Recipe) -> None:
     RECIPES.register(recipe.name, recipe.description)(lambda: recipe)
 
 
+# Paper Sec. 4.1: "Both networks were pre-trained on synthetic data following authors' instructions:
+# 10 epochs for PSMNet and 650k iterations for iResNet. The only difference was the batch size of 3 used
+# for PSMNet since it is the largest fitting in a single Titan Xp GPU". PSMNet main.py: Adam lr 0.001,
+# betas (0.9, 0.999), --epochs 10, random crops 256x512, smooth-L1 0.5/0.7/1.0 (official batch 12).
 _add(Recipe(
     "psmnet-sceneflow",
     "PSMNet on SceneFlow: Adam 1e-3 (0.9, 0.999), 10 epochs, crop 256x512, smooth-L1 0.5/0.7/1.0, batch 3",
     lr=1e-3, epochs=10, crop=(256, 512), batch_size=3, loss="smooth_l1",
 ))
+# Paper Sec. 4.1: "Fine-tuning on realistic datasets was carried out following the guidelines from the
+# original works". PSMNet finetune.py: --epochs 300, "if epoch <= 200: lr = 0.001 else: lr = 0.0001"
+# (1-based epochs: 1e-4 from the 201st on), crops 256x512; batch 3 as in the paper's pre-training.
 _add(Recipe(
     "psmnet-kitti-ft",
     "PSMNet KITTI fine-tune: Adam 1e-3 for 200 epochs then 1e-4, 300 epochs, crop 256x512, batch 3",
     lr=1e-3, epochs=300, milestones=((200, 0.1),), unit="epoch", crop=(256, 512), batch_size=3,
 ))
+# iResNet solver_rob_stage_one.prototxt (the published solver; the CVPR one is not public): ADAM,
+# base_lr 4e-5, multistep gamma 0.5 at stepvalue 80000 and 130000, momentum 0.9, momentum2 0.999,
+# delta (Adam's eps) 1e-4, weight_decay 0.0004; RandomCrop 350x694 (README); L1 losses. Length: the
+# paper's "650k iterations for iResNet". Batch: not stated by the paper for iResNet; 3 as for PSMNet.
 _add(Recipe(
     "iresnet-sceneflow",
     "iResNet (Caffe schedule): Adam 4e-5 halved at 80k and 130k iterations, wd 4e-4, L1, crop 350x694, 650k iterations",
-    lr=4e-5, weight_decay=4e-4, steps=650_000, milestones=((80_000, 0.5), (130_000, 0.5)), unit="step",
+    lr=4e-5, eps=1e-4, weight_decay=4e-4, steps=650_000, milestones=((80_000, 0.5), (130_000, 0.5)), unit="step",
     crop=(350, 694), batch_size=3, loss="l1", augment=True,
 ))
-# The iteration count of iResNet's KITTI fine-tune is not in PROTOCOLS.md: we keep its optimiser
-# and crops and run the paper's ~300 fine-tuning epochs (Sec. 4.3) at the base lr.
+# iResNet's KITTI fine-tuning schedule is not in its repository; its real-data fine-tuning solver
+# solver_rob_stage_two.prototxt gives base_lr 2e-5, gamma 0.5 at stepvalue 20000 and 80000, the same
+# Adam settings and crops. Length: the paper's fine-tuning of the baselines, "about 300 epochs" (Sec. 4.3).
 _add(Recipe(
     "iresnet-kitti-ft",
-    "iResNet KITTI fine-tune: Adam 4e-5, wd 4e-4, L1, crop 350x694, 300 epochs",
-    lr=4e-5, weight_decay=4e-4, epochs=300, crop=(350, 694), batch_size=3, loss="l1", augment=True,
+    "iResNet fine-tune (Caffe stage-two solver): Adam 2e-5 halved at 20k and 80k iterations, wd 4e-4, L1, crop 350x694, 300 epochs",
+    lr=2e-5, eps=1e-4, weight_decay=4e-4, epochs=300, milestones=((20_000, 0.5), (80_000, 0.5)), unit="step",
+    crop=(350, 694), batch_size=3, loss="l1", augment=True,
+))
+# RAFT-Stereo README (SceneFlow): --batch_size 8 --num_steps 200000 --mixed_precision; train_stereo.py:
+# lr 2e-4, wdecay 1e-5, image_size 320x720, L1 on every iteration weighted gamma^(n-1-i) (the model's
+# loss_weights). Its AdamW + one-cycle schedule is approximated by Adam with weight decay, constant lr.
+_add(Recipe(
+    "raft-sceneflow",
+    "RAFT-Stereo on SceneFlow (approx.): Adam 2e-4, wd 1e-5, 200k steps, crop 320x720, batch 8, L1 sequence loss, amp",
+    lr=2e-4, weight_decay=1e-5, steps=200_000, crop=(320, 720), batch_size=8, loss="l1", amp=True,
 ))
 _add(Recipe(
     "cpu-tiny",

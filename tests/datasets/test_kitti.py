@@ -87,8 +87,8 @@ class TestKITTIWritten:
         _write_kitti15(tmp_path, frames=("000007_10",), gt=False)
         with pytest.raises(GStereoError, match="frame 000007_10 has no GT"):
             create_dataset("kitti15", root=tmp_path)
-        with pytest.raises(GStereoError, match="only it has GT"):
-            create_dataset("kitti15", root=tmp_path, split="testing")
+        with pytest.raises(GStereoError, match="split must be 'training' \\(with GT\\) or 'testing' \\(no GT\\)"):
+            create_dataset("kitti15", root=tmp_path, split="validation")
 
     def test_exception_bad_calib(self, tmp_path):
         _write_kitti15(tmp_path, frames=("000000_10",))

@@ -90,8 +90,8 @@ class TestMiddEval3:
             create_dataset("middlebury", root=tmp_path)
         with pytest.raises(GStereoError, match="Backpack-perfect.*scenes2014"):
             create_dataset("middlebury", root=tmp_path, split="additionalQ")
-        with pytest.raises(GStereoError, match="split must be"):
-            create_dataset("middlebury", root=tmp_path, split="testQ")
+        with pytest.raises(GStereoError, match="split must be training\\|additional\\|test"):
+            create_dataset("middlebury", root=tmp_path, split="evalQ")
         with pytest.raises(GStereoError, match="disagree"):
             create_dataset("middlebury", root=tmp_path, split="trainingQ", resolution="H")
         (tmp_path / "trainingH" / "Pipes").mkdir(parents=True)

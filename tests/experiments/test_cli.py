@@ -63,6 +63,26 @@ class TestException:
         assert "unknown table 'kiti'; known: t, all" in capsys.readouterr().err
 
 
+def test_missing_data_root_is_an_error(tmp_path, monkeypatch, capsys):
+    cfg = tmp_path / "exp.yaml"
+    cfg.write_text(TINY)
+    nowhere = tmp_path / "nowhere"
+    assert _main(monkeypatch, "reproduce", "--config", str(cfg), "--data-root", str(nowhere)) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: --data-root {nowhere}: no such folder")
+
+
+def test_dry_run_prints_the_plan_and_runs_nothing(tmp_path, monkeypatch, capsys):
+    cfg = tmp_path / "exp.yaml"
+    cfg.write_text(TINY)
+    res = tmp_path / "results"
+    assert _main(monkeypatch, "reproduce", "--config", str(cfg), "--results", str(res), "--dry-run") == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("profile base: 2 runs and 0 trainings in all") and "runs:" in out
+    assert sum(" (table t): sgm on synthetic test" in line and "procedural data" in line for line in out) == 2
+    assert not res.exists()
+
+
 def test_sweep_kc_marks_best(tmp_path, monkeypatch, capsys):
     cfg = tmp_path / "exp.yaml"
     cfg.write_text(TINY.split("tables:")[0] + (

@@ -15,29 +15,35 @@ def _rows(t):
 class TestCardinality:
     def test_rows_per_table(self, make_matrix):
         m = make_matrix("full")
-        assert list(m.tables) == ["ablation", "kitti15", "middlebury", "eth3d", "sgm_kitti", "sgm_more", "lidar"]
+        assert list(m.tables) == ["ablation", "kitti15", "middlebury", "eth3d", "sgm_kitti", "sgm_more", "lidar",
+                                  "resampling", "guidance"]
         counts = {n: _rows(t) for n, t in m.tables.items()}
         # ablation: 2 nets x 3 c x 3 k + 2 unguided; -ft tables: 2 nets x 6; SGM: 2 and 3 blocks of 2
         assert counts == {"ablation": 20, "kitti15": 12, "middlebury": 12, "eth3d": 12,
-                          "sgm_kitti": 4, "sgm_more": 6, "lidar": 24}
+                          "sgm_kitti": 4, "sgm_more": 6, "lidar": 24, "resampling": 16, "guidance": 40}
 
     def test_runs_per_table_full(self, make_matrix):
         m = make_matrix("full")
         runs = {n: len(set(t.run_ids())) for n, t in m.tables.items()}
         # Martins et al. rows need monocular predictions ({mono_dir}); absent here: 5 rows without runs
         assert runs == {"ablation": 20, "kitti15": 12, "middlebury": 12, "eth3d": 12,
-                        "sgm_kitti": 4, "sgm_more": 6, "lidar": 19}
+                        "sgm_kitti": 4, "sgm_more": 6, "lidar": 19, "resampling": 16, "guidance": 140}
         assert [len(r.runs) for r in m.tables["lidar"].rows].count(0) == 5
         assert len(m.figures["density"].run_ids()) == 5 * 6
-        # 2 nets x (SceneFlow, -gd-tr, and -ft / -ft-gd-tr on KITTI 12, trainingQ, ETH3D)
-        assert len(m.trains) == 16
+        # 2 nets x (SceneFlow, -gd-tr, and -ft / -ft-gd-tr on KITTI 12, trainingQ, ETH3D, and the
+        # resampling table's -gd-tr and -ft-gd-tr trained with average), plus the guidance table's
+        # -vpp-tr of both and RAFT-Stereo, -gd-tr, -vpp-tr; guidance: 4 datasets x (SGM 5, SGBM 3, PSMNet 9,
+        # iResNet 9, RAFT-Stereo 9 rows), no MC-CNN (its weights are absent)
+        assert len(m.trains) == 25
 
     def test_cpu_profile_shares_finetunes(self, make_matrix):
         m = make_matrix("cpu")
-        # no real data under the data root: one "synthetic" variant per table
-        assert all(t.variants == ["synthetic"] for t in m.tables.values())
-        # the three target tables fine-tune on the same synthetic target set: one -ft and one -ft-gd-tr per net
-        assert len(m.trains) == 8
+        # no real data under the data root: one "synthetic" variant per table; the guidance table is real only
+        assert all(t.variants == ["synthetic"] for n, t in m.tables.items() if n != "guidance")
+        assert m.tables["guidance"].variants == [] and not m.tables["guidance"].run_ids()
+        # the three target tables fine-tune on the same synthetic target set: one -ft and one -ft-gd-tr per net,
+        # plus the resampling table's -gd-tr and -ft-gd-tr trained with average
+        assert len(m.trains) == 12
         assert {t.config["model"] for t in m.trains.values()} == {"psmnet-tiny", "iresnet-tiny"}
         assert all(t.config["dataset"] == "synthetic" for t in m.trains.values())
 
@@ -46,6 +52,42 @@ class TestCardinality:
         m = expand(cfg, name, make_matrix().results_dir, str(shared_data))
         assert m.tables["kitti15"].variants == ["synthetic", "real"]
         assert m.tables["kitti15"].blocks[0].labels["real"].startswith("KITTI 2015")
+
+
+class TestResampling:
+    """The paper's tables use nearest hint sampling; the resampling table sets average beside it."""
+
+    def test_paper_tables_use_nearest_in_every_profile(self, make_matrix):
+        for profile in ("full", "cpu"):
+            m = make_matrix(profile)
+            paper = [rid for n, t in m.tables.items() if n != "resampling" for rid in t.run_ids()]
+            nets = [m.runs[r].config for r in paper if m.runs[r].config["model"].startswith(("psmnet", "iresnet"))]
+            assert nets and all(c["model_kwargs"]["guide_mode"] == "nearest" for c in nets)
+            trains = [t.config for t in m.trains.values() if t.config["guide"] == "train"]
+            assert {c["model_kwargs"]["guide_mode"] for c in trains} == {"nearest", "average"}
+        full = make_matrix("full")
+        psm = [c for c in (r.config for r in full.runs.values()) if c["model"] == "psmnet"]
+        assert psm and all(c["model_kwargs"]["align_corners"] == "demo" for c in psm)
+
+    def test_nearest_rows_are_the_kitti15_runs_and_average_is_trained_with_average(self, make_matrix):
+        m = make_matrix("full")
+        kitti = {r.name: r.runs for r in m.tables["kitti15"].rows}
+        rows = {r.name: r for r in m.tables["resampling"].rows}
+        assert len(rows) == 16
+        for name, row in rows.items():
+            if not name.endswith("-avg"):
+                assert row.runs == kitti[name] and row.ref  # the same runs, the paper's numbers
+                continue
+            avg, near = m.runs[row.runs["main"]], m.runs[rows[name[: -len("-avg")]].runs["main"]]
+            assert not row.ref and avg.config["model_kwargs"]["guide_mode"] == "average"
+            assert avg.id != near.id
+            if "-gd-tr" in name:  # trained with hints: trained with average too, from an average chain
+                chain = [m.trains[t] for t in m.trains_for([avg.id])]
+                trained = [t.config["model_kwargs"]["guide_mode"] for t in chain if t.config["guide"] == "train"]
+                assert trained and set(trained) == {"average"}
+                assert avg.needs != near.needs
+            else:  # hints at test time only: the same unguided training
+                assert avg.needs == near.needs
 
 
 class TestFeature:
@@ -79,6 +121,17 @@ class TestFeature:
         mc = m.runs[marin.runs["main"]].config
         assert mc["model"] == "marin" and mc["model_kwargs"]["base"] == "sgm" and mc["guide"] == "test"
 
+    def test_full_profile_fine_tune_lengths_follow_the_paper(self, make_matrix):
+        """Sec. 4.3/4.4: baselines ~300 epochs, -ft-gd-tr ~30 epochs, ETH3D as Middlebury; KITTI: the recipe's 300."""
+        m = make_matrix("full")
+        by_model = {t.model: t.config for t in m.trains.values()}
+        for net in ("iresnet", "psmnet"):
+            assert by_model[f"{net}-ft-mb"]["epochs"] == by_model[f"{net}-ft-eth3d"]["epochs"] == 300
+            assert by_model[f"{net}-ft-gd-tr-mb"]["epochs"] == by_model[f"{net}-ft-gd-tr-eth3d"]["epochs"] == 30
+            for ft in (f"{net}-ft-kitti", f"{net}-ft-gd-tr-kitti"):
+                assert by_model[ft]["recipe"] == f"{net}-kitti-ft" and "epochs" not in by_model[ft]
+            assert by_model[net]["recipe"] == by_model[f"{net}-gd-tr"]["recipe"] == f"{net}-sceneflow"
+
     def test_checkpoint_name_matches_trainer(self):
         from gstereo.experiments.matrix import CHECKPOINT
         from gstereo.training.loop import CHECKPOINT as TRAINER
@@ -101,6 +154,16 @@ class TestIds:
         b = make_matrix("cpu", path=other)
         assert set(a.runs) == set(b.runs) and set(a.trains) == set(b.trains)
         assert a.tables["kitti15"].rows[5].runs == b.tables["kitti15"].rows[5].runs
+
+    def test_results_folder_does_not_change_ids(self, tmp_path, make_matrix):
+        """Run ids hash the training's id, not the checkpoint's absolute path (issue 9 part 6)."""
+        a, b = make_matrix("full", tmp_path / "one"), make_matrix("full", tmp_path / "elsewhere" / "two")
+        assert set(a.runs) == set(b.runs) and set(a.trains) == set(b.trains)
+        rid = a.tables["kitti15"].rows[2].runs["main"]  # iResNet-gd-tr: weights from a training
+        assert a.runs[rid].config["weights"] != b.runs[rid].config["weights"]
+        assert a.runs[rid].config["weights_id"] == f"train:{a.runs[rid].needs}"
+        marin = next(r for r in a.tables["lidar"].rows if r.name == "PSMNet+Marin et al. (opt.)").runs["main"]
+        assert marin in b.runs and a.runs[marin].config["model_kwargs"]["weights"].startswith(str(tmp_path / "one"))
 
     def test_change_changes_ids(self, tmp_path, make_matrix):
         a = make_matrix("cpu")

@@ -35,7 +35,17 @@ class TestFeature:
         assert (grid["iResNet"]["baseline_ref"], grid["PSMNet"]["baseline_ref"]) == (1.863, 4.716)
 
     def test_layout(self, tables):
-        assert [len(yaml_rows(t)) for t in tables.values()] == [3, 12, 12, 12, 4, 6, 24]
+        assert [len(yaml_rows(t)) for t in tables.values()] == [3, 12, 12, 12, 4, 6, 24, 16, 40]
+
+    def test_resampling_nearest_rows_carry_the_kitti15_numbers(self, tables):
+        """The paper used nearest sampling: those rows of the resampling table are the KITTI 2015 rows."""
+        rows = [r for b in tables["resampling"]["blocks"] for r in b["rows"]]
+        assert tables["resampling"]["paper"] is False and len(rows) == 16
+        for r in rows:
+            if r["name"].endswith("-avg"):
+                assert "ref" not in r
+            else:
+                assert r["ref"] == _row(tables, "kitti15", r["name"])["ref"]
 
     def test_every_cell_matches_the_paper(self, tables):
         if not TEX.is_file():

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from gstereo.experiments.matrix import split_key
-from gstereo.experiments.report import generic_table, kc_grid_text, markdown_table, metric_value, render
+from gstereo.experiments.report import generic_table, kc_grid_text, lookup, markdown_table, render, table_frame
 
 GOLDEN = Path(__file__).with_name("golden")
 UPDATE = os.environ.get("GSTEREO_UPDATE_GOLDEN") == "1"
@@ -37,7 +37,7 @@ def fixed_records(m):
             for rid in row.runs.values():
                 if i == 2 and t.name == "eth3d":
                     continue  # a missing record renders as a dash
-                vals = {key: round(ref * f, 4) for (key, _), ref in zip(t.columns, row.ref)}
+                vals = {key: round(ref * f, 4) for (key, _), ref in zip(t.columns, row.ref) if ref is not None}
                 all_m = {split_key(k)[1]: v for k, v in vals.items() if not split_key(k)[0]}
                 nog = {split_key(k)[1]: v for k, v in vals.items() if split_key(k)[0] == "nog"}
                 recs.setdefault(rid, _rec(rid, all_m, nog))
@@ -104,10 +104,23 @@ class TestFeature:
         assert sum("*" in ln for ln in lines if not ln.startswith(("avg", "iResNet", "PSMNet"))) == 2
         assert "[k=10, c=1]" in text
 
-    def test_metric_value(self):
-        r = _rec("x", {"bad2": 1.0, "avg": float("nan")}, nog={"bad2": 2.0})
-        assert metric_value(r, "bad2") == 1.0 and metric_value(r, "nog.bad2") == 2.0
-        assert metric_value(r, "avg") is None and metric_value(None, "avg") is None and metric_value(r, "bad9") is None
+    def test_lookup(self):
+        value = lookup({"x": _rec("x", {"bad2": 1.0, "avg": float("nan")}, nog={"bad2": 2.0})})
+        assert value("x", "bad2") == 1.0 and value("x", "nog.bad2") == 2.0
+        assert value("x", "avg") is None and value(None, "avg") is None and value("x", "bad9") is None
+        assert value("y", "bad2") is None and value("x", "noc.bad2") is None
+
+    def test_table_frame(self, full):
+        m, recs = full
+        df = table_frame(m.tables["kitti15"], recs, "main")
+        assert df.shape[0] == len(m.tables["kitti15"].rows)
+        first = df.iloc[0]
+        assert first[("bad2", "paper")] == 21.157 and first[("bad2", "ours")] == 16.9256
+        assert first[("bad2", "delta")] == first[("bad2", "ours")] - first[("bad2", "paper")]
+        # best per block: the minimum of the block's rows where the paper bolds the block (not block 0)
+        assert df.xs(0, level="block")[("bad2", "best_ours")].isna().all()
+        blk = df.xs(1, level="block")
+        assert (blk[("bad2", "best_ours")] == blk[("bad2", "ours")].min()).all()
 
 
 class TestException:
@@ -117,6 +130,6 @@ class TestException:
         m, recs = full
         with pytest.raises(GStereoError, match="unknown table 'kiti'; known: ablation, kitti15"):
             render(m, recs, "markdown", ["kiti"])
-        with pytest.raises(GStereoError, match="format must be markdown or latex"):
+        with pytest.raises(GStereoError, match="format must be one of markdown, latex; got 'html'"):
             render(m, recs, "html")
         assert render(m, recs, "markdown", ["density"]) == ""  # a figure: plotted, not tabulated

@@ -35,7 +35,7 @@ class FakeExecutor:
         self.runs.append(rid)
         return rec
 
-    def train(self, config):
+    def train(self, config, on_step=None):
         out = Path(config["out"]) / "checkpoint.pt"
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text("weights")
@@ -122,7 +122,7 @@ class TestDependencies:
         m = make_matrix("cpu", tmp_path / "r")
         ex = FakeExecutor()
 
-        def train(config):
+        def train(config, on_step=None):
             if config["guide"] == "train":
                 raise GStereoError("out of data")
             return ex.train(config)
@@ -160,3 +160,131 @@ def test_real_tiny_end_to_end(tmp_path, no_data):
     recs = _records(tmp_path / "results")
     base, guided = (recs[r.runs["main"]]["metrics"]["avg"] for r in m.tables["t"].rows)
     assert guided < base
+
+
+class TestAbsentInputs:
+    def test_requires_and_missing_roots_are_listed_up_front(self, tmp_path, make_matrix, no_data):
+        m = make_matrix("cpu", tmp_path / "r")
+        kitti_real = [a for a in m.absent if a.owner == "table kitti15" and a.variant == "real"]
+        assert kitti_real and kitti_real[0].path == str(no_data / "kitti2015")
+        lines = []
+        reproduce(m, ["kitti15"], (0, 1), FakeExecutor().run, FakeExecutor().train, log=lines.append)
+        assert f"skipped table kitti15, variant real (KITTI 2015, 2 real frames): {no_data / 'kitti2015'} not found" in lines
+        trains = next(x for x in lines if x.startswith("trains 8 network(s) first"))  # said before it starts
+        assert "psmnet-gd-tr (psmnet-tiny, steps 250)" in trains
+
+    def test_runs_without_their_data_are_left_out_not_failed(self, tmp_path, make_matrix, no_data):
+        m = make_matrix("full", tmp_path / "r")
+        ex, lines = FakeExecutor(), []
+        s = reproduce(m, ["middlebury", "sgm_kitti"], (0, 1), ex.run, ex.train, log=lines.append)
+        assert not ex.runs and not ex.trains and not s.failed
+        assert len(s.absent) == 12 + 4 and "16 left out (inputs absent)" in s.line()
+        mb = next(x for x in lines if x.startswith("skipped 12 run(s) of table middlebury"))
+        assert str(no_data / "middlebury2014") in mb and str(no_data / "sceneflow") in mb  # eval and training data
+
+    def test_plan_lists_every_training_and_run_with_its_inputs(self, tmp_path, make_matrix, no_data):
+        from gstereo.experiments.runner import plan
+
+        m = make_matrix("full", tmp_path / "r")
+        lines = plan(m, ["kitti15"])
+        trains, runs = lines.index("trainings (dependencies first):"), lines.index("runs:")
+        assert len(lines[trains + 1: runs]) == 8 and len(lines[runs + 1:]) == 12
+        assert f"{no_data / 'kitti2015'} [ABSENT]" in lines[runs + 1] and "recipe psmnet-kitti-ft (epochs 300)" in "\n".join(lines)
+        assert not (tmp_path / "r").exists()  # nothing ran
+
+
+class TestProgress:
+    def test_eta_from_measured_times_and_plain_lines(self, monkeypatch):
+        import io
+        import time as _time
+        import types
+
+        from rich.console import Console
+
+        from gstereo.experiments import progress as P
+
+        now = [100.0]
+        monkeypatch.setattr(P, "time", types.SimpleNamespace(monotonic=lambda: now[0]))
+        buf = io.StringIO()
+        jp = P.JobProgress({"r1": "sgm", "r2": "sgm", "r3": "psmnet-tiny"},
+                           {"t1": ("psmnet-tiny", "none", 10), "t2": ("psmnet-tiny", "train", None)},
+                           live=False, every=30.0, console=Console(file=buf, width=300))
+        assert jp.eta() == (None, True)
+        jp.start_run("r1", "run r1")
+        now[0] += 4.0
+        jp.end_run("r1", 4.0)
+        jp.start_train("t1", "training t1")
+        for step in (1, 2, 3):  # 2 s per step after the first
+            now[0] += 2.0
+            jp.on_step(step, 10, 0.5, 1.5, 3.0)
+        # r2 as r1, r3 (no psmnet-tiny run measured yet) as the mean run, t1's 7 steps left at 2 s;
+        # t2's length is unknown before it starts (epochs): the ETA says so
+        assert jp.eta() == (4.0 + 4.0 + 7 * 2.0, True)
+        st = jp.status()
+        assert "runs 1/3 | trainings 0/2" in st and "step 3/10, loss 0.500" in st and "ETA 0:22 +?" in st
+        jp.end_train("t1")
+        assert jp.step_s.get(("psmnet-tiny", "none")) == 2.0
+        # off a terminal: a plain status line when nothing was printed for `every` seconds
+        monkeypatch.setattr(P, "time", _time)
+        jp2 = P.JobProgress({"r": "sgm"}, {}, live=False, every=0.05, console=Console(file=buf, width=300))
+        with jp2:
+            _time.sleep(0.5)
+        assert buf.getvalue().count("runs 0/1 | trainings 0/0") >= 1
+
+    def test_runner_feeds_training_steps_to_the_display(self, tmp_path, make_matrix, capsys):
+        m = make_matrix("cpu", tmp_path / "r")
+        seen = []
+
+        class Stepping(FakeExecutor):
+            def train(self, config, on_step=None):
+                assert on_step is not None
+                for i in range(1, 4):
+                    on_step(i, 3, 1.0, 2.0, 4.0)
+                    seen.append(i)
+                return super().train(config)
+
+        ex = Stepping()
+        s = reproduce(m, ["kitti15"], (0, 1), ex.run, ex.train, progress=True)
+        assert not s.failed and len(seen) == 3 * 8
+        err = capsys.readouterr().err
+        assert "training " in err and "[1/" in err  # the item lines go through the display
+
+
+def test_two_worker_processes_equal_one(tmp_path, no_data):
+    """--jobs 2: the same records as one process (SGM is deterministic), events reach the display."""
+    from gstereo.experiments.config import load_config, with_profile
+    from gstereo.experiments.matrix import expand
+
+    p = tmp_path / "tiny.yaml"
+    p.write_text(
+        "default_profile: null\n"
+        "networks: {sgm: {pipeline: sgm}}\n"
+        "models: {sgm: {net: sgm}}\n"
+        "defaults: {k: 10, c: 1, density: 0.1, hints: gt, max_disp: 16}\n"
+        "datasets:\n  tiny: {dataset: synthetic, split: test, thresholds: [1, 2],\n"
+        "          kwargs: {n: 2, height: 32, width: 64, max_disp: 16, seed: 3}}\n"
+        "tables:\n  t:\n    eval: tiny\n    columns: [bad1, avg]\n    blocks:\n"
+        "      - rows: [{name: SGM, model: sgm, ref: [10, 1]}, {name: SGM-gd, model: sgm, guide: test, ref: [5, 0.5]},\n"
+        "               {name: SGM-gd k1, model: sgm, guide: test, run: {k: 1}, ref: [5, 0.5]}]\n"
+    )
+    cfg, name = with_profile(load_config(p))
+    one, two = (expand(cfg, name, tmp_path / d, str(no_data)) for d in ("one", "two"))
+    reproduce(one, ["all"])
+    lines = []
+    s = reproduce(two, ["all"], jobs=2, threads=1, log=lines.append)
+    assert len(s.ran) == 3 and not s.failed and "2 worker processes, 1 torch thread(s) each" in lines
+    assert sum("run " in x and "sgm on synthetic" in x for x in lines) == 3  # the workers' lines came back
+    a, b = _records(tmp_path / "one"), _records(tmp_path / "two")
+    assert a.keys() == b.keys() and all(a[k]["metrics"] == b[k]["metrics"] for k in a)
+
+
+def test_default_jobs(tmp_path, make_matrix, monkeypatch):
+    from gstereo.experiments import parallel
+
+    monkeypatch.setattr(parallel.os, "cpu_count", lambda: 2)
+    cpu, full = make_matrix("cpu", tmp_path / "c"), make_matrix("full", tmp_path / "f")
+    assert parallel.default_jobs(cpu, cpu.select(["kitti15"])) == 2  # trainings to do, on CPU
+    assert parallel.default_jobs(cpu, cpu.select(["sgm_kitti"])) == 1  # evaluation only
+    assert parallel.default_jobs(full, full.select(["kitti15"])) == 1  # cuda
+    monkeypatch.setattr(parallel.os, "cpu_count", lambda: 1)
+    assert parallel.default_jobs(cpu, cpu.select(["kitti15"])) == 1

@@ -104,3 +104,37 @@ def test_unreadable_files(tmp_path):
     torch.save({"epoch": 1}, empty)
     with pytest.raises(GStereoError, match="no tensors"):
         load_checkpoint(_model(0), empty)
+
+
+def test_old_psmnet_tar_loads_weights_only(tmp_path):
+    """Legacy (non-zip) serialisation, a numpy loss and numpy RNG state: allow-listed, no full unpickle."""
+    import numpy as np
+
+    src = _model(0)
+    path = tmp_path / "pretrained_sceneflow.tar"
+    torch.save({"epoch": 10, "state_dict": src.state_dict(), "train_loss": np.float64(0.71),
+                "rng": np.random.get_state()}, path, _use_new_zipfile_serialization=False)
+    dst = _model(1)
+    load_checkpoint(dst, path)
+    assert _same_weights(src, dst) and load_state(path)["train_loss"] == 0.71
+
+
+class _Payload:
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_crafted_checkpoint_never_runs_unless_trusted(tmp_path):
+    from gstereo.networks.checkpoints import trust_weights
+
+    path = tmp_path / "evil.pt"
+    torch.save({"state_dict": _model(0).state_dict(), "x": _Payload(tmp_path / "MARKER")}, path)
+    with pytest.raises(GStereoError, match="--trust-weights"):
+        load_checkpoint(_model(1), path)
+    assert not (tmp_path / "MARKER").exists()
+    with pytest.warns(UserWarning, match="fully unpickling"), trust_weights():
+        load_checkpoint(_model(1), path)
+    assert (tmp_path / "MARKER").exists()

@@ -8,7 +8,8 @@ import torch
 
 import gstereo.networks.iresnet as iresnet_mod
 from gstereo.networks import create_model, list_models
-from gstereo.networks.iresnet import correlation1d, warp
+from gstereo.errors import GStereoError
+from gstereo.networks.iresnet import correlation1d, disparity_channels, warp
 
 
 def _pair(B=1, H=37, W=70, seed=0):
@@ -77,7 +78,40 @@ class TestIResNet:
         assert torch.equal(a, b)
         assert not torch.equal(a, c)
 
+    @pytest.mark.parametrize("name", ["iresnet-tiny", "iresnet"])
+    def test_correlation_channels_as_caffe(self, name):
+        m = create_model(name)
+        assert m.cfg["guide_mode"] == "nearest"
+        assert m.des.conv3[0].in_channels == 81 + m.des.redir[0].out_channels  # corr: displacements -40..40
+        assert m.drs.conv1b[0].in_channels == m.drs.conv1[0].out_channels + 41  # corr_mini: -20..20
+
+    @pytest.mark.parametrize("mode", ["nearest", "average"])
+    def test_feature_shifted_pair_peaks_and_is_modulated_at_the_true_disparity(self, mode):
+        """1/4-resolution features of a pair shifted by d: the correlation peaks in channel 40 - d, the
+        channel of disparity d, and hints of 4d full-resolution px modulate exactly that channel (weight
+        k) while the 40 negative-displacement channels keep weight 1."""
+        torch.manual_seed(0)
+        m = create_model("iresnet-tiny", guide_mode=mode).eval()
+        d = 7
+        left = torch.randn(1, 32, 16, 128)
+        right = torch.roll(left, -d, dims=-1)  # right(x - d) = left(x)
+        corr = correlation1d(left, right, 40)
+        assert corr.shape == (1, 81, 16, 128)
+        inner = corr[0, :, :, 40 : 128 - 40 - d]  # x +- 40 inside the map, no wrapped column
+        assert inner.shape == (81, 16, 41) and (inner.argmax(0) == 40 - d).all()
+        hints = torch.full((1, 1, 64, 512), 4.0 * d)
+        with torch.no_grad():
+            weight = m.guide_correlation(corr, hints, torch.ones_like(hints), k=10.0, c=1.0) / corr
+        w = weight[0][:, :, 40 : 128 - 40 - d]
+        assert (w.argmax(0) == 40 - d).all()
+        assert torch.allclose(w[40 - d], torch.full_like(w[0], 10.0))
+        assert torch.equal(w[41:], torch.ones_like(w[41:]))
+
     def test_exception(self):
+        with pytest.raises(GStereoError, match="guide_mode must be one of nearest, average, got 'bilinear'"):
+            create_model("iresnet", guide_mode="bilinear")
+        with pytest.raises(GStereoError, match="unknown iresnet-tiny option"):
+            create_model("iresnet-tiny", align_corners=True)
         m = create_model("iresnet-tiny").eval()
         left, right = _pair(1, 32, 64)
         with pytest.raises(ValueError, match="hints"):
@@ -86,12 +120,15 @@ class TestIResNet:
 
 class TestCorrelationAndWarp:
     def test_feature(self):
+        """Caffe's Correlation1D layout: channel c correlates L(x) with R(x + c - max_disp)."""
         torch.manual_seed(0)
         l, r = torch.randn(1, 4, 3, 10), torch.randn(1, 4, 3, 10)
         c = correlation1d(l, r, 5)
-        assert c.shape == (1, 6, 3, 10)
-        assert torch.allclose(c[0, 2, :, 7], (l[0, :, :, 7] * r[0, :, :, 5]).mean(0))
-        assert (c[0, 3, :, :3] == 0).all()
+        assert c.shape == (1, 11, 3, 10)
+        assert torch.allclose(c[0, 3, :, 7], (l[0, :, :, 7] * r[0, :, :, 5]).mean(0))  # disparity 2
+        assert torch.allclose(c[0, 8, :, 1], (l[0, :, :, 1] * r[0, :, :, 4]).mean(0))  # displacement +3
+        assert (c[0, 2, :, :3] == 0).all() and (c[0, 8, :, 7:] == 0).all()  # zero padding, both sides
+        assert disparity_channels(5).tolist() == [5.0, 4.0, 3.0, 2.0, 1.0, 0.0]
         # warping right by an integer disparity shifts it: W(R, 2)(x) = R(x - 2)
         w = warp(r, torch.full((1, 1, 3, 10), 2.0))
         assert torch.allclose(w[..., 2:], r[..., :-2], atol=1e-5)

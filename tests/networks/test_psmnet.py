@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from gstereo import guidance
 from gstereo.errors import GStereoError
 from gstereo.networks import create_model
 from gstereo.networks.base import InputPadder, count_parameters
-from gstereo.networks.psmnet import concat_volume
+from gstereo.networks.psmnet import ConvBN, concat_conv3d, concat_volume, guided_correction
 
 ROOT = Path(__file__).resolve().parents[2]
 KEYS_TSV = Path(os.environ.get("GSTEREO_SHARED_REFERENCE", ROOT.parent / "shared" / "reference")) / "psmnet_checkpoint_keys.tsv"
@@ -139,18 +140,56 @@ def test_gradient_reaches_features_through_modulated_volume():
     assert not torch.allclose(grads[0], grads[1])  # the modulation is in the graph
 
 
-def test_guided_volume_is_the_foundation_modulation():
+@pytest.mark.parametrize("mode", guidance.RESAMPLE_MODES)
+def test_guided_volume_is_the_foundation_modulation(mode):
     """The 4D volume is modulated by gstereo.guidance.guide (stride 4), out of place under autograd."""
     torch.manual_seed(0)
-    m = create_model("psmnet-tiny", maxdisp=64).train()
+    m = create_model("psmnet-tiny", maxdisp=64, guide_mode=mode).train()
     left, right, hints, valid = _pair(B=2, H=32, W=48)
     plain = m.cost_volume(left, right)
     guided = m.cost_volume(left, right, hints, valid, k=10.0, c=1.0)
-    expected = guidance.guide(plain.detach(), hints, valid, stride=4, k=10.0, c=1.0, mode="average")
+    expected = guidance.guide(plain.detach(), hints, valid, stride=4, k=10.0, c=1.0, mode=mode)
     assert guided.shape == (2, 16, 16, 8, 12)
     torch.testing.assert_close(guided, expected)
     guided.square().mean().backward()
     assert m.feature_extraction.lastconv[2].weight.grad.abs().sum() > 0
+
+
+def test_paper_defaults_nearest_and_the_demos_align_corners():
+    for name in ("psmnet", "psmnet-tiny"):
+        assert create_model(name).cfg["guide_mode"] == "nearest"
+    full = create_model("psmnet")
+    assert full.cfg["align_corners"] == "demo"
+    assert (full.feature_extraction.align_corners, full._final_corners) == (False, True)
+    for setting, flags in (("demo", (False, True)), (True, (True, True)), (False, (False, False))):
+        m = create_model("psmnet-tiny", align_corners=setting)
+        assert (m.feature_extraction.align_corners, m._final_corners) == flags
+
+
+@pytest.mark.parametrize("b", [10.0, 25.3, 40.0])
+def test_align_corners_moves_a_synthetic_cost_peak(b):
+    """A log-Gaussian cost peak at 1/4-resolution bin b, regressed at full resolution: with the final
+    trilinear upsampling aligned on corners ("demo", True) bin b lands at b * 191/47 px, without it at
+    4b + 1.5 px (PyTorch's half-pixel convention), -0.86 px apart at b = 10 and +1.05 px at b = 40."""
+    d = torch.arange(48.0).view(1, 1, 48, 1, 1)
+    cost = (-(d - b) ** 2 / 2.0).expand(1, 1, 48, 4, 6).contiguous()
+    out = {}
+    for setting in ("demo", True, False):
+        with torch.no_grad():
+            out[setting] = create_model("psmnet", align_corners=setting).eval()._regress(cost, (16, 24))
+    assert torch.equal(out["demo"], out[True])  # the placements differ only in the SPP module
+    assert out["demo"].sub(b * 191 / 47).abs().max() < 0.01
+    assert out[False].sub(4 * b + 1.5).abs().max() < 0.01
+
+
+def test_demo_align_corners_leaves_the_spp_at_the_default():
+    x = torch.rand(1, 3, 64, 96)
+    feats = {}
+    for setting in ("demo", True, False):
+        torch.manual_seed(0)
+        with torch.no_grad():
+            feats[setting] = create_model("psmnet-tiny", align_corners=setting).eval().feature_extraction(x)
+    assert torch.equal(feats["demo"], feats[False]) and not torch.equal(feats["demo"], feats[True])
 
 
 def test_bf16_autocast_forward(tiny):
@@ -165,8 +204,10 @@ def test_exceptions(tiny):
         create_model("psmnet-tiny", maxdisp=100)
     with pytest.raises(GStereoError, match="unknown psmnet-tiny option"):
         create_model("psmnet-tiny", channels=3)
-    with pytest.raises(GStereoError, match="guide_mode"):
+    with pytest.raises(GStereoError, match="guide_mode must be one of nearest, average, got 'bilinear'"):
         create_model("psmnet-tiny", guide_mode="bilinear")
+    with pytest.raises(GStereoError, match="align_corners must be one of 'demo', True, False, got 'yes'"):
+        create_model("psmnet", align_corners="yes")
     left = torch.rand(1, 3, 32, 48)
     with pytest.raises(ValueError, match=r"\(B, 3, H, W\)"):
         tiny(left[:, :1], left[:, :1])
@@ -174,3 +215,56 @@ def test_exceptions(tiny):
         tiny(left, left[..., :40])
     with pytest.raises(ValueError, match="hints must be"):
         tiny(left, left, torch.zeros(1, 1, 16, 48), torch.zeros(1, 1, 16, 48))
+
+
+@pytest.mark.parametrize("shape", [(1, 4, 5, 9, 4, 3), (2, 3, 4, 7, 6, 2), (1, 3, 4, 5, 12, 2), (2, 2, 1, 2, 2, 1)])
+def test_concat_conv3d_is_the_convolution_of_the_volume(shape):
+    B, C, H, W, D, O = shape  # D > W + 2 included: planes entirely in the masked zone
+    g = torch.Generator().manual_seed(3)
+    fl, fr = (torch.randn(B, C, H, W, generator=g, dtype=torch.float64) for _ in range(2))
+    w = torch.randn(O, 2 * C, 3, 3, 3, generator=g, dtype=torch.float64)
+    ref = torch.nn.functional.conv3d(concat_volume(fl, fr, D), w, padding=1)
+    assert torch.allclose(concat_conv3d(fl, fr, w, D), ref, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("name,maxdisp", [("psmnet", 64), ("psmnet-tiny", 192)])
+def test_optimised_inference_equals_the_plain_path(name, maxdisp):
+    """Folded BatchNorm, the one-channel classifier convolution, batched features and the fused
+    first 3D convolution against the plain modules (grad enabled, ``nn.Sequential`` conv + BN), in
+    float64 so that a random network's amplification of float32 rounding cannot hide a wrong formula."""
+    torch.manual_seed(0)
+    m = create_model(name, maxdisp=maxdisp).double()
+    for mod in m.modules():  # realistic BatchNorm statistics instead of the identity
+        if isinstance(mod, torch.nn.modules.batchnorm._BatchNorm):
+            mod.momentum = 1.0
+    left, right, _, _ = _pair(B=2, H=64, W=128)
+    with torch.no_grad():
+        m.train()(left.double(), right.double())
+    m.eval()
+    plain = copy.deepcopy(m)
+    for mod in plain.modules():
+        if isinstance(mod, ConvBN):
+            mod.__class__ = torch.nn.Sequential
+    left, right = left[:1].double(), right[:1].double()
+    with torch.enable_grad():
+        ref = plain(left, right).detach()
+    with torch.inference_mode():
+        out = m(left, right)
+    assert (out - ref).abs().max() < 1e-6 and ref.std() > 0.1
+
+
+def test_guided_correction_gives_the_convolution_of_the_guided_volume():
+    torch.manual_seed(0)
+    m = create_model("psmnet-tiny", maxdisp=64).eval()
+    left, right, hints, _ = _pair(B=2, H=32, W=48)
+    valid = (torch.rand(hints.shape, generator=torch.Generator().manual_seed(5)) < 0.03).float()
+    gain = m._sparse_gain(hints, valid, left.shape, 10.0, 1.0)  # nearest: few 1/4 cells hold a hint
+    cells = (gain != 1).any(1)
+    assert gain is not None and 0 < cells.sum() < cells.numel() / 4
+    g = torch.Generator().manual_seed(6)
+    fl, fr = (torch.randn(2, 8, 8, 12, generator=g, dtype=torch.float64) for _ in range(2))
+    w = torch.randn(4, 16, 3, 3, 3, generator=g, dtype=torch.float64)
+    gain = gain.double()
+    ref = torch.nn.functional.conv3d(concat_volume(fl, fr, 16) * gain.unsqueeze(1), w, padding=1)
+    out = guided_correction(concat_conv3d(fl, fr, w, 16), fl, fr, w, gain, cells)
+    assert torch.allclose(out, ref, rtol=0, atol=1e-10)

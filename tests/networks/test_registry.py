@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import sys
+import warnings
+
 import numpy as np
 import pytest
 import torch
 
+from gstereo import cli
 from gstereo.errors import GStereoError
 from gstereo.networks import MODELS, create_model, list_models
+from gstereo.networks.checkpoints import save_checkpoint
 from gstereo.pipelines import create_pipeline, list_pipelines
 
 # What pipelines and training read from every cfg (the search range is "maxdisp" or "max_disp").
@@ -98,3 +103,28 @@ def test_pipeline_exceptions():
     with pytest.raises(GStereoError, match="hints"):
         p.predict(np.zeros((32, 48, 3), np.uint8), np.zeros((32, 48, 3), np.uint8),
                   np.zeros((16, 48), np.float32), np.zeros((16, 48), bool))
+
+
+def test_pipeline_names_its_settings_and_warns_on_a_trained_mismatch(tmp_path):
+    p = create_pipeline("psmnet", maxdisp=64)
+    assert (p.describe()["guide_mode"], p.describe()["align_corners"]) == ("nearest", "demo")
+    info = create_pipeline("iresnet-tiny", guide_mode="average").describe()
+    assert info["guide_mode"] == "average" and "align_corners" not in info
+    path = tmp_path / "avg.pt"
+    save_checkpoint(path, create_model("psmnet-tiny", maxdisp=64, guide_mode="average"))
+    with pytest.warns(UserWarning, match="trained with guide_mode='average', this run uses 'nearest'"):
+        create_pipeline("psmnet-tiny", weights=str(path), maxdisp=64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        create_pipeline("psmnet-tiny", weights=str(path), maxdisp=64, guide_mode="average")
+
+
+@pytest.mark.parametrize("opt, allowed", [("guide_mode=bilinear", "nearest, average"),
+                                          ("align_corners=maybe", "'demo', True, False")])
+def test_cli_bad_setting_is_one_line_exit_2(opt, allowed, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(sys, "argv", ["gstereo", "run", "synthetic", "--data-opt", "n=1", "--model", "psmnet",
+                                      "--model-opt", opt, "--results", str(tmp_path)])
+    with pytest.raises(SystemExit) as e:
+        cli.main()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and err[-1].startswith("error: ") and allowed in err[-1]

@@ -47,6 +47,16 @@ def test_feature_seeded_per_epoch_and_index():
     assert a[2]["disp"][0, 0, 0].item() != first or not torch.equal(a[2]["hint_mask"], b[2]["hint_mask"])
 
 
+def test_feature_a_pair_gets_its_crop_and_hints_by_name_not_position():
+    full, sub = Ramp(n=4), Ramp(n=4)
+    sub.items = list(reversed(sub.items))[:2]  # r3, r2: another subset and order of the same pairs
+    a, b = TrainPairs(full, (16, 32), 0.1, seed=1), TrainPairs(sub, (16, 32), 0.1, seed=1)
+    for i_full, i_sub in ((3, 0), (2, 1)):
+        assert torch.equal(a[i_full]["disp"], b[i_sub]["disp"])
+        assert torch.equal(a[i_full]["hint_mask"], b[i_sub]["hint_mask"]) and a[i_full]["hint_mask"].any()
+    assert not torch.equal(a[3]["disp"], a[2]["disp"])
+
+
 def test_feature_hints_are_gt_at_the_paper_density():
     ds = TrainPairs(Ramp(n=1, h=200, w=400), (200, 400), density=0.05)
     s = ds[0]
@@ -120,3 +130,16 @@ def test_feature_photometric_augmentation_keeps_crop_and_hints():
             assert 0.0 <= float(aug[key].min()) and float(aug[key].max()) <= 1.0
         else:
             assert torch.equal(plain[key], aug[key]), key
+
+
+def test_feature_vpp_paints_the_crops_and_keeps_the_original_left_as_context():
+    from gstereo.vpp import VPPParams
+
+    plain = TrainPairs(Ramp(), (16, 32), 0.1, seed=1)[2]
+    s = TrainPairs(Ramp(), (16, 32), 0.1, seed=1, vpp=VPPParams(occlusion=False))[2]
+    assert torch.equal(s["hint_mask"], plain["hint_mask"]) and s["hint_mask"].any()
+    assert torch.equal(s["context"], plain["left"])  # the unpainted left crop
+    assert not torch.equal(s["left"], plain["left"])  # Ramp's disparities (>= 1000 px) match off the right image
+    assert torch.equal(s["right"], plain["right"])
+    assert torch.equal(TrainPairs(Ramp(), (16, 32), 0.1, seed=1, vpp=VPPParams(occlusion=False))[2]["left"], s["left"])
+    assert "context" not in plain

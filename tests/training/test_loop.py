@@ -183,3 +183,106 @@ def test_feature_ddp_two_ranks_hold_identical_weights(tmp_path):
     st = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
     assert st["data"]["world_size"] == 2 and st["step"] == 2
     assert _same(st["state_dict"], w0)
+
+
+class HolePairs(ShiftPairs):
+    """ShiftPairs whose pairs listed in ``empty`` have no valid GT at all."""
+
+    def __init__(self, empty, **kw):
+        super().__init__(**kw)
+        self.empty = set(empty)
+
+    def load(self, item):
+        s = super().load(item)
+        if item["name"] in self.empty:
+            s.valid[:] = False
+            s.disp[:] = 0
+        return s
+
+
+def test_feature_batches_without_gt_are_skipped_and_counted(tmp_path):
+    torch.manual_seed(3)
+    ds = HolePairs({"p0", "p1", "p2", "p3"})
+    t = Trainer(_cfg(tmp_path, steps=8, batch_size=1), model=TinyNet(), dataset=ds)
+    t.fit()
+    st = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    assert st["step"] == 8 and st["finished"]
+    # 8 optimiser steps need the 4 pairs with GT of two epochs (8 batches each): every batch consumed
+    # beyond those 8 was a pair without GT, skipped and counted (at least the 4 of the first epoch)
+    consumed = st["epoch"] * 8 + st["position"]
+    assert st["metrics"]["skipped_batches"] == consumed - 8 and 4 <= consumed - 8 <= 8
+    assert all(h["loss"] > 0 and h["epe"] > 0 for h in st["metrics"]["history"])
+
+
+def test_exception_training_without_any_gt_stops(tmp_path):
+    torch.manual_seed(3)
+    t = Trainer(_cfg(tmp_path, steps=4), model=TinyNet(), dataset=HolePairs({f"p{i}" for i in range(8)}))
+    with pytest.raises(GStereoError, match="no batch of a whole epoch .* valid GT"):
+        t.fit()
+    assert not (tmp_path / "checkpoint.pt").exists()
+
+
+def test_feature_scalars_csv_every_n_steps_and_kept_on_resume(tmp_path):
+    import csv
+
+    from gstereo.training.logs import COLUMNS, LOG_CSV
+
+    _fit(_cfg(tmp_path, steps=4, log_every=2))
+    rows = list(csv.DictReader((tmp_path / LOG_CSV).open()))
+    assert [int(r["step"]) for r in rows] == [2, 4] and tuple(rows[0]) == COLUMNS
+    assert all(float(r["loss"]) > 0 and float(r["lr"]) == 1e-3 and float(r["steps_per_s"]) > 0 for r in rows)
+    _fit(_cfg(tmp_path, steps=6, log_every=2, resume=True))
+    assert [int(r["step"]) for r in csv.DictReader((tmp_path / LOG_CSV).open())] == [2, 4, 6]
+
+
+def test_feature_tensorboard_when_installed_skipped_when_absent(tmp_path, monkeypatch):
+    import sys
+    import types
+
+    from gstereo.training import logs
+
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # the extra is absent
+    assert logs.tensorboard_writer(tmp_path) is None
+    _fit(_cfg(tmp_path / "plain", steps=2, log_every=1))
+    assert (tmp_path / "plain" / logs.LOG_CSV).is_file() and not (tmp_path / "plain" / logs.TB_DIR).exists()
+
+    scalars = []
+
+    class Writer:  # stands in for torch.utils.tensorboard.SummaryWriter
+        def __init__(self, log_dir):
+            self.log_dir = log_dir
+
+        def add_scalar(self, tag, value, step):
+            scalars.append((self.log_dir, tag, value, step))
+
+        def flush(self):
+            pass
+
+        def close(self):
+            pass
+
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", types.SimpleNamespace(SummaryWriter=Writer))
+    _fit(_cfg(tmp_path / "tb", steps=2, log_every=1))
+    assert {(tag, step) for _, tag, _, step in scalars} >= {("train/loss", 1), ("train/epe", 2), ("train/lr", 2)}
+    assert all(d == str(tmp_path / "tb" / logs.TB_DIR) for d, *_ in scalars)
+
+
+def test_feature_plain_lines_off_a_terminal(tmp_path, capsys, monkeypatch):
+    from gstereo.training import loop
+
+    _fit(_cfg(tmp_path / "a", steps=4, log_every=2, progress=True))
+    err = capsys.readouterr().err
+    assert "steps 0/4" in err and "step 2/4: loss" in err and "step 4/4: loss" in err and "step 3/4" not in err
+    monkeypatch.setattr(loop, "PLAIN_LINE_S", 0.0)  # the every-30-s line between rows
+    _fit(_cfg(tmp_path / "b", steps=4, log_every=100, progress=True))
+    err = capsys.readouterr().err
+    assert all(f"step {i}/4: loss" in err for i in (1, 2, 3, 4))
+
+
+def test_vpp_training_runs_and_needs_guided_hints(tmp_path):
+    t = _fit(_cfg(tmp_path / "vpp", guide="train", guidance="vpp", steps=2))
+    assert t.step == 2 and t.cfg.guidance == "vpp"
+    with pytest.raises(GStereoError, match="needs --guide train"):
+        Trainer(_cfg(tmp_path / "x", guidance="vpp"), model=TinyNet(), dataset=ShiftPairs())
+    with pytest.raises(GStereoError, match="--guidance"):
+        Trainer(_cfg(tmp_path / "y", guide="train", guidance="paint"), model=TinyNet(), dataset=ShiftPairs())

@@ -28,10 +28,21 @@ def test_feature_psmnet_recipes_match_the_paper():
 
 def test_feature_iresnet_caffe_schedule():
     r = get_recipe("iresnet-sceneflow")
-    assert (r.lr, r.weight_decay, r.loss, r.crop) == (4e-5, 4e-4, "l1", (350, 694))
+    assert (r.lr, r.eps, r.weight_decay, r.loss, r.crop, r.steps) == (4e-5, 1e-4, 4e-4, "l1", (350, 694), 650_000)
     assert r.lr_factor(79_999, 1) == 1.0
     assert r.lr_factor(80_000, 1) == 0.5
     assert r.lr_factor(130_000, 1) == 0.25
+    ft = get_recipe("iresnet-kitti-ft")  # solver_rob_stage_two.prototxt, ~300 epochs (paper Sec. 4.3)
+    assert (ft.lr, ft.eps, ft.epochs) == (2e-5, 1e-4, 300)
+    assert ft.lr_factor(19_999, 100) == 1.0 and ft.lr_factor(20_000, 100) == 0.5
+
+
+def test_feature_trainer_uses_the_recipe_adam_eps(tmp_path):
+    from gstereo.training.loop import TrainConfig, Trainer
+
+    t = Trainer(TrainConfig(model="iresnet-tiny", recipe="iresnet-sceneflow", steps=1, out=str(tmp_path / "a"),
+                            dataset_kwargs={"n": 4, "height": 64, "width": 128, "max_disp": 32}, crop=(64, 128)))
+    assert t.opt.param_groups[0]["eps"] == 1e-4  # Caffe's Adam delta, not torch's 1e-8 default
 
 
 def test_exception_bad_recipes():

@@ -1,0 +1,181 @@
+"""Run a matrix on several worker processes (``gstereo reproduce --jobs N``).
+
+Runs are grouped as shards group them (by the first training of their dependency chain, so every
+checkpoint is made by one worker), and the groups are handed out largest first to whichever
+worker is free. Each worker is a fresh (spawned) process with its own torch thread count: on a
+small CPU, N single-threaded trainings side by side waste none of the synchronisation that N
+threads inside one small convolution do. Every event of a worker (log lines, training steps)
+comes back to the parent's :class:`~gstereo.experiments.progress.JobProgress` through a queue.
+Records and checkpoints are written by the workers, atomically, exactly as in one process.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+from ..errors import GStereoError
+from .matrix import Matrix
+from .progress import JobProgress
+from .runner import TRAIN_COST, RunFn, Summary, TrainFn, execute
+
+_QUEUE: Any = None  # the worker's end of the event queue (set by _init)
+_INTERRUPTED = False  # set in a worker by its first SIGINT: it then starts no new group
+
+
+def default_jobs(matrix: Matrix, run_ids: Sequence[str]) -> int:
+    """Workers for a job: 2 for a CPU-only job with trainings still to do and other work beside them,
+    on 2+ cores; else 1 (evaluation-only jobs are short, and one GPU is shared better by one process)."""
+    from .runner import train_done
+
+    trains = [t for t in matrix.trains_for(run_ids) if not train_done(matrix.trains[t])]
+    devices = {str(matrix.runs[r].config.get("device", "cpu")) for r in run_ids}
+    devices |= {str(matrix.trains[t].config.get("device", "cpu")) for t in trains}
+    groups = {matrix.root(r) for r in run_ids}
+    return 2 if trains and devices <= {"cpu"} and len(groups) > 1 and (os.cpu_count() or 1) >= 2 else 1
+
+
+def _interrupt_once(signum: int, frame: Any) -> None:
+    """A worker's first SIGINT interrupts it; later ones (the terminal's and the parent's) are ignored,
+    so that the trainer's checkpoint save on the way out cannot be cut short."""
+    global _INTERRUPTED
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _INTERRUPTED = True
+    raise KeyboardInterrupt
+
+
+def _init(queue: Any, threads: int) -> None:
+    global _QUEUE
+    _QUEUE = queue
+    signal.signal(signal.SIGINT, _interrupt_once)
+    import torch
+
+    torch.set_num_threads(threads)
+
+
+class _Relay:
+    """JobProgress's event methods in a worker: each event goes to the parent, tagged with the worker."""
+
+    def __init__(self, queue: Any) -> None:
+        self.q, self.w = queue, os.getpid()
+
+    def log(self, text: str) -> None:
+        self.q.put(("log", self.w, text))
+
+    def start_train(self, tid: str, text: str, label: str = "") -> None:
+        self.q.put(("start_train", self.w, tid, text, label))
+
+    def on_step(self, step: int, total: int, loss: float, epe: float, rate: float) -> None:
+        self.q.put(("on_step", self.w, step, total, loss, epe, rate))
+
+    def end_train(self, tid: str) -> None:
+        self.q.put(("end_train", self.w, tid))
+
+    def start_run(self, rid: str, text: str, label: str = "") -> None:
+        self.q.put(("start_run", self.w, rid, text, label))
+
+    def end_run(self, rid: str, seconds: float) -> None:
+        self.q.put(("end_run", self.w, rid, seconds))
+
+
+def _work(matrix: Matrix, ids: List[str], run_fn: Optional[RunFn],
+          train_fn: Optional[TrainFn]) -> Tuple[Summary, bool]:
+    """One group in a worker -> (its summary, whether Ctrl-C stopped it)."""
+    if _INTERRUPTED:
+        return Summary(), True
+    try:
+        return execute(matrix, ids, run_fn, train_fn, display=_Relay(_QUEUE)), False  # type: ignore[arg-type]
+    except KeyboardInterrupt:  # the trainer saved its checkpoint on the way out; records are atomic
+        return Summary(), True
+
+
+def _stop(pool: ProcessPoolExecutor, procs: List[Any]) -> None:
+    """Ctrl-C: pending groups are cancelled and every worker gets SIGINT (a worker that already had
+    one ignores it), so it ends its group (a training saves its checkpoint) and the pool drains."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            os.kill(proc.pid, signal.SIGINT)
+    pool.shutdown(wait=True)
+
+
+def _pump(queue: Any, display: Optional[JobProgress], log: Callable[[str], None]) -> None:
+    """Parent side: worker events -> the display (workers numbered 0, 1, ... in order of appearance)."""
+    slots: Dict[int, int] = {}
+    while True:
+        ev = queue.get()
+        if ev is None:
+            return
+        kind, pid, *args = ev
+        if display is None:
+            if kind == "log":
+                log(args[0])
+            elif kind in ("start_train", "start_run"):
+                log(args[1])
+            continue
+        w = slots.setdefault(pid, len(slots))
+        if kind == "log":
+            display.log(args[0])
+        else:
+            getattr(display, kind)(*args, worker=w)
+
+
+def execute_parallel(
+    matrix: Matrix,
+    run_ids: Sequence[str],
+    jobs: int,
+    threads: Optional[int] = None,
+    run_fn: Optional[RunFn] = None,
+    train_fn: Optional[TrainFn] = None,
+    log: Callable[[str], None] = lambda s: None,
+    display: Optional[JobProgress] = None,
+) -> Summary:
+    """:func:`~gstereo.experiments.runner.execute` on ``jobs`` worker processes of ``threads`` torch
+    threads each (default: the cores shared out); ``run_fn`` / ``train_fn`` must be picklable."""
+    groups: Dict[str, List[str]] = {}
+    for rid in run_ids:
+        groups.setdefault(matrix.root(rid), []).append(rid)
+    cost = {g: len(ids) + TRAIN_COST * len(matrix.trains_for(ids)) for g, ids in groups.items()}
+    order = sorted(groups, key=lambda g: (-cost[g], g))
+    threads = threads or max(1, (os.cpu_count() or 1) // jobs)
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    pump = threading.Thread(target=_pump, args=(queue, display, log), daemon=True)
+    pump.start()
+    out, t0 = Summary(), time.perf_counter()
+    env = os.environ.get("NUMBA_NUM_THREADS")
+    os.environ["NUMBA_NUM_THREADS"] = str(threads)  # read by the spawned workers when numba loads
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init, initargs=(queue, threads))
+    try:
+        futures = [pool.submit(_work, matrix, groups[g], run_fn, train_fn) for g in order]
+        procs = list(getattr(pool, "_processes", {}).values())  # all spawned by the first submit
+        try:
+            for f in futures:
+                part, interrupted = f.result()
+                out.ran += part.ran
+                out.skipped += part.skipped
+                out.trained += part.trained
+                out.failed.update(part.failed)
+                if interrupted:  # a worker saw Ctrl-C before this process did
+                    raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            _stop(pool, procs)
+            raise
+        except BrokenProcessPool:
+            raise GStereoError("a worker process died (out of memory?): run again to resume, or with --jobs 1") from None
+        pool.shutdown(wait=True)
+    finally:
+        if env is None:
+            os.environ.pop("NUMBA_NUM_THREADS", None)
+        else:
+            os.environ["NUMBA_NUM_THREADS"] = env
+        queue.put(None)
+        pump.join(timeout=5.0)
+    out.seconds = time.perf_counter() - t0
+    return out
