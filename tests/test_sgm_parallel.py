@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from gstereo.io import read_image
-from gstereo.sgm import aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, census_cost, p2_maps, winner_takes_all
+from gstereo.sgm import (
+    aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, census_cost, p2_maps, winner_takes_all,
+)
 from tests.conftest import need
 
 

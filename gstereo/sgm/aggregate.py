@@ -107,8 +107,7 @@ STORE, ADD, WTA = 0, 1, 2  # what a sweep does with its partial sum: write it, a
 
 
 @njit(cache=True, fastmath={"nnan", "ninf", "nsz", "arcp", "afn"})  # no reassociation: fixed float sums
-def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpixel, top, packed,
-           B, M, s, keys, idx, best_q, arg_q, key_q):
+def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpixel, top, packed, B, M, idx):
     """Sweep rows ``i0 <= i < i1`` of one chain (row ``i`` from the top when ``forward``, else
     from the bottom) through its ``ndir + 1`` paths: forward = left->right plus the paths from
     the row above, backward = right->left plus those from below. At each pixel their sum is
@@ -122,11 +121,12 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     previous image rows, and a last row whose slot 0 is the all-zero predecessor of a path's
     first pixel (with P2 = 0 the recurrence then gives ``L = C``); each slot holds D + 2
     entries, the values at 1..D between two sentinels ``big`` that never win a minimum. ``M``
-    (2K, W): each slot's minimum. WTA: uint16 sums (``packed``) go through :func:`wta_pixel_keys` (``keys``
-    (D,) uint32, ``idx`` = arange(D) uint32, ``key_q`` (W,) uint32), float32 ones through
-    :func:`wta_pixel` (``s`` (D,), ``best_q`` (W,), ``arg_q`` (W,) int32). Arrays are indexed
-    directly, with no helper calls or views in the pixel loop: passing an array costs atomic
-    refcount updates, and two threads updating the same array's count serialise on its cache line.
+    (2K, W): each slot's minimum. WTA: uint16 sums (``packed``) go through :func:`wta_pixel_keys`
+    (``idx`` = arange(D) uint32), float32 ones through :func:`wta_pixel`. The arrays those take
+    are allocated here, not views of one shared array: a call passing an array updates its
+    refcount atomically, and two threads updating the same count serialise on its cache line
+    (with shared ones the fused WTA took 45% more CPU time on two threads). Elsewhere arrays are
+    indexed directly, with no helper calls or views in the pixel loop.
     """
     H, W, D = cost.shape
     K = ndir + 1
@@ -134,6 +134,8 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     dxs = np.array([0, 1, -1])
     base, hdir, step = (2, 0, 1) if forward else (5, 1, -1)
     zero = _cast(0, P1)
+    s, keys = np.empty(D, cost.dtype), np.empty(D, np.uint32)
+    best_q, arg_q, key_q = np.empty(W, cost.dtype), np.zeros(W, np.int32), np.empty(W, np.uint32)
     for i in range(i0, i1):
         y = i if forward else H - 1 - i
         cur, prv = (i % 2) * K, ((i + 1) % 2) * K
@@ -194,15 +196,14 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
 
 
 @njit(cache=True, parallel=True)
-def _chains(cost, P1, p2, ndir, big, rows, mode, S_fw, S_bw, left, right, subpixel, top, packed,
-            B, M, s, keys, idx, best_q, arg_q, key_q):
+def _chains(cost, P1, p2, ndir, big, rows, mode, S_fw, S_bw, left, right, subpixel, top, packed, B, M, idx):
     """Rows ``rows[g, 0] <= i < rows[g, 1]`` of the forward chain (g = 0) and of the backward
     chain (g = 1), on two threads (one thread: one after the other, same result), into
     ``S_fw`` and ``S_bw``. The scratch arrays are :func:`_sweep`'s, one per chain along their
     first axis. One call site: the parallel wrapper compiles the sweep once."""
     for g in prange(2):
         _sweep(cost, P1, p2, ndir, g == 0, big, rows[g, 0], rows[g, 1], mode, S_fw if g == 0 else S_bw,
-               left, right, subpixel, top, packed, B[g], M[g], s[g], keys[g], idx, best_q[g], arg_q[g], key_q[g])
+               left, right, subpixel, top, packed, B[g], M[g], idx)
 
 
 def _check(cost: np.ndarray, P1, p2: np.ndarray, paths: int) -> None:
@@ -261,9 +262,7 @@ def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel):
     left, right = np.empty(shape, np.float32), np.empty(shape, np.float32)
     packed = dt == np.uint16
     top = np.uint16(0xFFFF) if packed else np.float32(3e38)
-    scratch = (B, np.zeros((2, 2 * K, W), dt), np.empty((2, D), dt), np.empty((2, D), np.uint32),
-               np.arange(D, dtype=np.uint32), np.empty((2, W), dt), np.zeros((2, W), np.int32),
-               np.empty((2, W), np.uint32))
+    scratch = (B, np.zeros((2, 2 * K, W), dt), np.arange(D, dtype=np.uint32))
     m = (H + 1) // 2 if split else H  # rows of the first call, forward and backward chain
     n = H - m if split else H
     p1 = dt.type(P1)
