@@ -17,14 +17,13 @@ pair (``png16`` = the KITTI encoding). :func:`read_disparity` reads any of them 
 from __future__ import annotations
 
 import re
-import tempfile
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Union
 
 import numpy as np
 
 from . import io
-from .atomic import atomic_write, atomic_write_text
+from .atomic import atomic_write, atomic_write_text, require_writable_dir
 from .errors import GStereoError
 
 PathLike = Union[str, Path]
@@ -61,18 +60,6 @@ def method_name(model: str, guided: bool) -> str:
     return re.sub(r"[^A-Za-z0-9]", "", model) + ("gd" if guided else "")
 
 
-def check_writable(folder: PathLike) -> Path:
-    """Create ``folder`` and prove a file can be written there, or raise one line (before any work)."""
-    p = Path(folder)
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=p):
-            pass
-    except OSError as e:
-        raise GStereoError(f"--save-disp {p} is not a writable folder: {e.strerror or e}") from None
-    return p
-
-
 class DisparityWriter:
     """Writes each predicted map of a split into ``folder`` in ``dataset``'s submission layout.
 
@@ -85,7 +72,7 @@ class DisparityWriter:
                  method: str = "gstereo") -> None:
         if fmt is not None:
             check_disp_format(fmt)
-        self.folder = check_writable(folder)
+        self.folder = require_writable_dir(folder, "--save-disp")
         self.layout = fmt or layout_of(dataset)
         self.split, self.method = split or "", method
         self.written: List[Path] = []

@@ -443,16 +443,16 @@ profiles:
       psmnet: {pipeline: psmnet-tiny, kwargs: {guide_mode: nearest}, eval_kwargs: {amp: true}}
       raft: {pipeline: raft-stereo-tiny, kwargs: {guide_mode: nearest}}
     # fixed step counts, no time cap: a resumed or sharded reproduction trains the same weights.
-    # Budget on 2 idle cores with AMX: tiny PSMNet ~0.6 s/step, tiny iResNet ~0.16 s/step (batch 4, 128x256, bf16;
-    # float32 on CPUs without native bf16, see gstereo/precision.py; `reproduce` trains on 2 worker processes):
-    # pre-training ~2.5 + 2 min per net, fine-tuning under a minute, evaluation ~5 min.
+    # Budget (batch 4, 128x256) on 2 cores without native bf16 (float32, see gstereo/precision.py; 2 worker
+    # processes of 1 thread): tiny PSMNet ~2.3 s/step, tiny iResNet ~1.2 s/step, tiny RAFT ~1.5 s/step;
+    # with AMX bf16 about 4x / 7x faster.
     recipes:
-      sceneflow: {recipe: cpu-tiny, steps: 250, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 800}, raft: {steps: 60, amp: false}}}
-      kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 60, by_net: {iresnet: {steps: 150}}}
+      sceneflow: {recipe: cpu-tiny, steps: 120, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 250}, raft: {steps: 30, amp: false}}}
+      kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 30, by_net: {iresnet: {steps: 50}}}
       middlebury: *tiny_ft
       eth3d: *tiny_ft
       # not the paper's 10:1 ratio of -ft to -ft-gd-tr epochs: at this scale every fine-tune is one
-      # shared training (same config, same id) and a tenth of 60 steps would not move the weights
+      # shared training (same config, same id) and a tenth of 30 steps would not move the weights
       middlebury_gd_tr: *tiny_ft
       eth3d_gd_tr: *tiny_ft
     datasets:

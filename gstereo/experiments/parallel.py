@@ -50,10 +50,24 @@ def _interrupt_once(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-def _init(queue: Any, threads: int) -> None:
+def _orphan_watch(parent: int) -> None:
+    """A worker whose parent died (SIGKILL, a crashed shell) interrupts itself instead of running on."""
+    while os.getppid() == parent:
+        time.sleep(2.0)
+    os.kill(os.getpid(), signal.SIGINT)
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    """SIGTERM (a scheduler's cancel or time limit) stops the job like Ctrl-C: checkpoints are saved."""
+    raise KeyboardInterrupt
+
+
+def _init(queue: Any, threads: int, parent: int) -> None:
     global _QUEUE
     _QUEUE = queue
     signal.signal(signal.SIGINT, _interrupt_once)
+    signal.signal(signal.SIGTERM, lambda *_: os.kill(os.getpid(), signal.SIGINT))
+    threading.Thread(target=_orphan_watch, args=(parent,), daemon=True).start()
     import torch
 
     torch.set_num_threads(threads)
@@ -151,7 +165,9 @@ def execute_parallel(
     out, t0 = Summary(), time.perf_counter()
     env = os.environ.get("NUMBA_NUM_THREADS")
     os.environ["NUMBA_NUM_THREADS"] = str(threads)  # read by the spawned workers when numba loads
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init, initargs=(queue, threads))
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init,
+                               initargs=(queue, threads, os.getpid()))
+    term = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
     try:
         futures = [pool.submit(_work, matrix, groups[g], run_fn, train_fn) for g in order]
         procs = list(getattr(pool, "_processes", {}).values())  # all spawned by the first submit
@@ -171,6 +187,8 @@ def execute_parallel(
             raise GStereoError("a worker process died (out of memory?): run again to resume, or with --jobs 1") from None
         pool.shutdown(wait=True)
     finally:
+        if term is not None:
+            signal.signal(signal.SIGTERM, term)
         if env is None:
             os.environ.pop("NUMBA_NUM_THREADS", None)
         else:

@@ -179,9 +179,8 @@ def _disparities(
     p2 = p2_maps(gray if params.adaptive_p2 else None, vol.shape[:2], floor, params.P2, params.p2_gamma, vol.dtype)
     A = _buffer("sum_a", vol.shape, vol.dtype)
     if params.subpixel_fit == "parabola" and params.uniqueness >= 1:
-        # The WTA fused into the second sweep (one volume less to write and read back) beat the two
-        # sweeps on two threads + a parallel WTA (aggregate_halves) in every run on the shared
-        # 2-core machines: 0.29 vs 0.32-0.34 s at KITTI size, D=128, where two free cores are rare.
+        # The WTA fused into the path sweeps (the two path chains run on two threads; one volume
+        # less to write and read back); the general WTA below serves the other sub-pixel fits.
         return aggregate_wta(vol, params.P1, p2, params.paths, params.subpixel, vmax, A)
     A, B = aggregate_halves(vol, params.P1, p2, params.paths, vmax, (A, _buffer("sum_b", vol.shape, vol.dtype)))
     return winner_takes_all(A, params.subpixel, B, params.subpixel_fit, params.uniqueness)
