@@ -188,6 +188,9 @@ CASES = [
     ("yaml-unknown-metric", lambda t: ["reproduce", "--config", _yaml(t, MINI.replace("[bad2, avg]", "[bad2, avgg]"))],
      ["columns[1]", "did you mean 'avg'"]),
     ("yaml-invalid", lambda t: ["reproduce", "--config", _yaml(t, "tables: [\n")], ["invalid yaml"]),
+    ("reproduce-data-root-nowhere", lambda t: ["reproduce", "--config", _yaml(t, MINI), "--data-root", t / "nope"],
+     ["--data-root", "no such folder"]),
+    ("report-results-nowhere", lambda t: ["report", "--results", t / "nope"], ["results folder not found"]),
     ("reproduce-results-is-a-file", lambda t: ["reproduce", "--config", _yaml(t, MINI), "--results", _touch(t / "f")],
      ["--results", "file"]),
 ]
