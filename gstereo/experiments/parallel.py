@@ -27,6 +27,7 @@ from .runner import TRAIN_COST, RunFn, Summary, TrainFn, execute
 
 _QUEUE: Any = None  # the worker's end of the event queue (set by _init)
 _INTERRUPTED = False  # set in a worker by its first SIGINT: it then starts no new group
+_ORPHANED = False  # set in a worker whose parent died: it exits once its group has stopped
 
 
 def default_jobs(matrix: Matrix, run_ids: Sequence[str]) -> int:
@@ -52,8 +53,10 @@ def _interrupt_once(signum: int, frame: Any) -> None:
 
 def _orphan_watch(parent: int) -> None:
     """A worker whose parent died (SIGKILL, a crashed shell) interrupts itself instead of running on."""
+    global _ORPHANED
     while os.getppid() == parent:
         time.sleep(2.0)
+    _ORPHANED = True
     os.kill(os.getpid(), signal.SIGINT)
 
 
@@ -106,6 +109,8 @@ def _work(matrix: Matrix, ids: List[str], run_fn: Optional[RunFn],
     try:
         return execute(matrix, ids, run_fn, train_fn, display=_Relay(_QUEUE)), False  # type: ignore[arg-type]
     except KeyboardInterrupt:  # the trainer saved its checkpoint on the way out; records are atomic
+        if _ORPHANED:  # nobody is left to collect the result
+            os._exit(130)
         return Summary(), True
 
 
