@@ -133,11 +133,12 @@ class TestDependencies:
         assert len(s.failed) == 2 + 4
 
 
-def test_real_tiny_end_to_end(tmp_path, no_data):
-    """One table through the real run_split: SGM on two tiny synthetic pairs, resumed without rerunning."""
+def _tiny_sgm_config(tmp_path, *extra_rows: str):
+    """A one-table experiments.yaml: SGM and SGM-gd (+ ``extra_rows``) on two tiny synthetic pairs."""
     from gstereo.experiments.config import load_config, with_profile
-    from gstereo.experiments.matrix import expand
 
+    rows = ", ".join(["{name: SGM, model: sgm, ref: [10, 1]}", "{name: SGM-gd, model: sgm, guide: test, ref: [5, 0.5]}",
+                      *extra_rows])
     p = tmp_path / "tiny.yaml"
     p.write_text(
         "default_profile: null\n"
@@ -147,9 +148,16 @@ def test_real_tiny_end_to_end(tmp_path, no_data):
         "datasets:\n  tiny: {dataset: synthetic, split: test, thresholds: [1, 2],\n"
         "          kwargs: {n: 2, height: 32, width: 64, max_disp: 16, seed: 3}}\n"
         "tables:\n  t:\n    eval: tiny\n    columns: [bad1, avg]\n    blocks:\n"
-        "      - rows: [{name: SGM, model: sgm, ref: [10, 1]}, {name: SGM-gd, model: sgm, guide: test, ref: [5, 0.5]}]\n"
+        f"      - rows: [{rows}]\n"
     )
-    cfg, name = with_profile(load_config(p))
+    return with_profile(load_config(p))
+
+
+def test_real_tiny_end_to_end(tmp_path, no_data):
+    """One table through the real run_split: SGM on two tiny synthetic pairs, resumed without rerunning."""
+    from gstereo.experiments.matrix import expand
+
+    cfg, name = _tiny_sgm_config(tmp_path)
     m = expand(cfg, name, tmp_path / "results", str(no_data))
     s = reproduce(m, ["all"])
     assert len(s.ran) == 2 and not s.failed
@@ -252,22 +260,9 @@ class TestProgress:
 
 def test_two_worker_processes_equal_one(tmp_path, no_data):
     """--jobs 2: the same records as one process (SGM is deterministic), events reach the display."""
-    from gstereo.experiments.config import load_config, with_profile
     from gstereo.experiments.matrix import expand
 
-    p = tmp_path / "tiny.yaml"
-    p.write_text(
-        "default_profile: null\n"
-        "networks: {sgm: {pipeline: sgm}}\n"
-        "models: {sgm: {net: sgm}}\n"
-        "defaults: {k: 10, c: 1, density: 0.1, hints: gt, max_disp: 16}\n"
-        "datasets:\n  tiny: {dataset: synthetic, split: test, thresholds: [1, 2],\n"
-        "          kwargs: {n: 2, height: 32, width: 64, max_disp: 16, seed: 3}}\n"
-        "tables:\n  t:\n    eval: tiny\n    columns: [bad1, avg]\n    blocks:\n"
-        "      - rows: [{name: SGM, model: sgm, ref: [10, 1]}, {name: SGM-gd, model: sgm, guide: test, ref: [5, 0.5]},\n"
-        "               {name: SGM-gd k1, model: sgm, guide: test, run: {k: 1}, ref: [5, 0.5]}]\n"
-    )
-    cfg, name = with_profile(load_config(p))
+    cfg, name = _tiny_sgm_config(tmp_path, "{name: SGM-gd k1, model: sgm, guide: test, run: {k: 1}, ref: [5, 0.5]}")
     one, two = (expand(cfg, name, tmp_path / d, str(no_data)) for d in ("one", "two"))
     reproduce(one, ["all"])
     lines = []
