@@ -293,6 +293,8 @@ def build_pipeline(cfg: RunConfig):
         kw["weights"] = cfg.weights
     if _accepts(cfg.model, "device"):
         kw.setdefault("device", cfg.device)
+    if cfg.max_disp is not None and _accepts(cfg.model, "search_range"):
+        kw.setdefault("search_range", cfg.max_disp)  # a network whose range is free of its weights (PSMNet)
     return create_pipeline(cfg.model, **kw)
 
 

@@ -22,6 +22,8 @@ gain/gamma differences, blur and sensor noise) for domain-shift experiments.
 from __future__ import annotations
 
 import colorsys
+import copy
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional, Tuple
 
@@ -37,6 +39,7 @@ SPLITS = {"train": 0, "test": 1}
 _SPLIT_ALIASES = {"training": "train", "testing": "test"}
 FOCAL_PER_WIDTH = 0.8  # invented camera: focal = 0.8 * width px
 BASELINE_M = 0.2  # invented baseline, metres: depth = focal * baseline / disparity
+CACHE_BYTES = 256 << 20  # rendered pairs kept per process: a reproduction's runs re-read the same pairs
 
 Field = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (X, Y) float32 HxW -> HxW (or HxWx3)
 
@@ -528,4 +531,20 @@ class SyntheticDataset(StereoDataset):
         ]
 
     def load(self, item: Dict) -> StereoSample:
-        return generate(item["seed"], self.height, self.width, self.max_disp, self.domain, item["name"])
+        """The pair of ``item``, rendered once per process (least recently used first out beyond
+        :data:`CACHE_BYTES`); every call returns its own copy."""
+        key = (item["seed"], self.height, self.width, self.max_disp, self.domain, item["name"])
+        sample = _RENDERED.pop(key, None)
+        if sample is None:
+            sample = generate(item["seed"], self.height, self.width, self.max_disp, self.domain, item["name"])
+        _RENDERED[key] = sample
+        while sum(_nbytes(v) for v in _RENDERED.values()) > CACHE_BYTES and len(_RENDERED) > 1:
+            _RENDERED.popitem(last=False)
+        return copy.deepcopy(sample)
+
+
+_RENDERED: "OrderedDict[tuple, StereoSample]" = OrderedDict()
+
+
+def _nbytes(s: StereoSample) -> int:
+    return sum(a.nbytes for a in (s.left, s.right, s.disp, s.valid, s.noc) if a is not None)

@@ -440,15 +440,16 @@ profiles:
     defaults: {device: cpu, max_disp: 48}
     networks:
       iresnet: {pipeline: iresnet-tiny, kwargs: {guide_mode: nearest}, eval_kwargs: {amp: true}}
-      psmnet: {pipeline: psmnet-tiny, kwargs: {guide_mode: nearest}, eval_kwargs: {amp: true}}
+      # maxdisp 48: the synthetic pairs' range (12 bins at 1/4); a run on real data searches its own
+      # max_disp (PSMNet's weights do not depend on the range)
+      psmnet: {pipeline: psmnet-tiny, kwargs: {guide_mode: nearest, maxdisp: 48}, eval_kwargs: {amp: true}}
       raft: {pipeline: raft-stereo-tiny, kwargs: {guide_mode: nearest}}
     # fixed step counts, no time cap: a resumed or sharded reproduction trains the same weights.
     # Budget (batch 4, 128x256) on 2 cores without native bf16 (float32, see gstereo/precision.py; 2 worker
-    # processes of 1 thread): tiny PSMNet ~2.3 s/step, tiny iResNet ~1.2 s/step, tiny RAFT ~1.5 s/step;
-    # with AMX bf16 about 4x / 7x faster.
+    # processes of 1 thread): tiny PSMNet ~0.8 s/step, tiny iResNet ~0.85 s/step, tiny RAFT ~1.1 s/step.
     recipes:
-      sceneflow: {recipe: cpu-tiny, steps: 120, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 250}, raft: {steps: 30, amp: false}}}
-      kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 30, by_net: {iresnet: {steps: 50}}}
+      sceneflow: {recipe: cpu-tiny, steps: 120, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 150}, raft: {steps: 30, amp: false}}}
+      kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 30}
       middlebury: *tiny_ft
       eth3d: *tiny_ft
       # not the paper's 10:1 ratio of -ft to -ft-gd-tr epochs: at this scale every fine-tune is one

@@ -22,6 +22,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from ..errors import GStereoError
+from .correlation import band_correlation
 
 WEIGHT_FILES: Dict[str, str] = {
     "middlebury": "mc_cnn_fast_mb_weights.pt",
@@ -100,22 +101,11 @@ def cosine_volume(left: torch.Tensor, right: torch.Tensor, max_disp: int) -> tor
     B, C, H, W = left.shape
     if max_disp < 1:
         raise ValueError(f"max_disp must be >= 1, got {max_disp}")
-    D = max_disp
-    d = torch.arange(D, device=left.device).view(-1, 1, 1)
-    x = torch.arange(W, device=left.device).view(1, 1, W)
-    clamp = torch.minimum(d, x).expand(D, 1, W)  # D x 1 x W: bin read at x - d < 0
-    out = left.new_empty(B, D, H, W)
-    rows = max(1, (64 << 20) // (4 * W * W))  # W x W similarity blocks of about 64 MiB
-    for b in range(B):
-        fl, fr = left[b].permute(1, 2, 0), right[b].permute(1, 2, 0)  # H x W x C
-        for y0 in range(0, H, rows):
-            sim = torch.bmm(fl[y0 : y0 + rows], fr[y0 : y0 + rows].transpose(1, 2))  # h x W(x) x W(x')
-            h = sim.shape[0]
-            # flip x' so that x' = x - d sits at column W - 1 - x + d: a band with row stride W - 1
-            flat = torch.cat((sim.flip(-1).reshape(-1), sim.new_zeros(W + D)))
-            band = flat.as_strided((h, W, D), (W * W, W - 1, 1), W - 1)  # h x W x D, [y, x, d]
-            band = band.permute(2, 0, 1)  # D x h x W
-            out[b, :, y0 : y0 + h] = band.gather(0, clamp.expand(D, h, W))
+    out = band_correlation(left, right, 1 - max_disp, 0).flip(1)  # channel d: <f_L(x), f_R(x - d)>
+    idx = torch.arange(min(max_disp, W), device=left.device)
+    diag = out[:, idx, :, idx].permute(1, 2, 0)  # B x H x x: s(x, d = x), never overwritten below
+    for d in range(1, max_disp):
+        out[:, d, :, : min(d, W)] = diag[..., : min(d, W)]
     return out
 
 

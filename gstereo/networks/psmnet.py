@@ -94,10 +94,34 @@ class ConvBN(nn.Sequential):
         shape = [1] * conv.weight.dim()
         shape[1 if transposed else 0] = -1  # the output-channel axis of the weight
         weight = conv.weight * scale.view(shape)
-        if transposed:
-            return F.conv_transpose3d(x, weight, bias, conv.stride, conv.padding, conv.output_padding,
-                                      conv.groups, conv.dilation)
-        return conv._conv_forward(x, weight, bias)
+        if x.dim() == 5 and x.device.type == "cpu" and not torch.is_grad_enabled() and _reference_kernel(x):
+            return _conv3d(x.permute(0, 1, 4, 3, 2), weight.permute(0, 1, 4, 3, 2), bias, conv, reverse=True
+                           ).permute(0, 1, 4, 3, 2).contiguous()
+        return _conv3d(x, weight, bias, conv) if x.dim() == 5 else conv._conv_forward(x, weight, bias)
+
+
+# PyTorch's CPU convolution takes its reference kernel (several times slower than oneDNN's) for a
+# float32 3D convolution of one image when N * C * size(2) * size(3) <= 20480 (ConvParams::use_mkldnn,
+# "for some case, native is faster"): the small hourglass levels at inference. Reversing the spatial
+# axes (D, H, W) -> (W, H, D) computes the same convolution through oneDNN: 4-6x faster on those levels.
+_ONEDNN_MIN = 20480
+
+
+def _reference_kernel(x: torch.Tensor) -> bool:
+    """Whether CPU conv3d of the (B, C, D, H, W) float32 ``x`` would take the reference kernel."""
+    B, C, D, H, W = x.shape
+    return B == 1 and x.dtype == torch.float32 and B * C * D * H <= _ONEDNN_MIN < B * C * W * H
+
+
+def _conv3d(x: torch.Tensor, weight: torch.Tensor, bias: Optional[torch.Tensor], conv: nn.Module,
+            reverse: bool = False) -> torch.Tensor:
+    """``conv``'s 3D (transposed) convolution with ``weight`` / ``bias``; ``reverse``: x and weight
+    have their spatial axes reversed, so are the module's per-axis settings."""
+    flip = (lambda t: tuple(reversed(t))) if reverse else tuple
+    if isinstance(conv, nn.ConvTranspose3d):
+        return F.conv_transpose3d(x, weight, bias, flip(conv.stride), flip(conv.padding), flip(conv.output_padding),
+                                  conv.groups, flip(conv.dilation))
+    return F.conv3d(x, weight, bias, flip(conv.stride), flip(conv.padding), flip(conv.dilation), conv.groups)
 
 
 class ScoreConv3d(nn.Conv3d):
@@ -381,12 +405,15 @@ def guided_correction(out: torch.Tensor, left: torch.Tensor, right: torch.Tensor
 
 
 class PSMNet(StereoNet):
-    """Stacked-hourglass PSMNet; ``cfg`` is one of :data:`default_cfgs` (plus overrides)."""
+    """Stacked-hourglass PSMNet; ``cfg`` is one of :data:`default_cfgs` (plus overrides). No weight
+    depends on ``maxdisp`` (a multiple of :attr:`MAXDISP_STEP`): one checkpoint serves any range."""
+
+    MAXDISP_STEP = 16
 
     def __init__(self, cfg: Dict[str, Any]):
         super().__init__()
-        if cfg["maxdisp"] % 16 or cfg["maxdisp"] <= 0:
-            raise GStereoError(f"PSMNet maxdisp must be a positive multiple of 16, got {cfg['maxdisp']}")
+        if cfg["maxdisp"] % self.MAXDISP_STEP or cfg["maxdisp"] <= 0:
+            raise GStereoError(f"PSMNet maxdisp must be a positive multiple of {self.MAXDISP_STEP}, got {cfg['maxdisp']}")
         if cfg["regression"] not in ("full", "quarter"):
             raise GStereoError(f"PSMNet regression must be 'full' or 'quarter', got {cfg['regression']!r}")
         if cfg["guide_mode"] not in guidance.RESAMPLE_MODES:

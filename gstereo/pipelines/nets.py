@@ -55,6 +55,9 @@ class NetworkPipeline(Pipeline):
         weights: checkpoint path (official or gstereo format); None = random initialisation.
         device: ``"cpu"`` or ``"cuda"``.
         batch_size: pairs per forward in :meth:`predict_batch`.
+        search_range: the run's disparity range (px) for a network whose range is free of its weights
+            (``MAXDISP_STEP``, PSMNet): it becomes ``maxdisp``, rounded up to that step, unless
+            ``maxdisp`` is given; other networks keep their own range.
         amp: bf16 autocast where bf16 is native (CUDA, CPUs with AMX / AVX512-BF16: see
             :func:`gstereo.precision.bf16_native`; float32 elsewhere); the guide runs in float32.
         **model_kwargs: overrides of the model's cfg (e.g. ``guide_mode="nearest"``, ``maxdisp=256``).
@@ -67,6 +70,7 @@ class NetworkPipeline(Pipeline):
         device: str = "cpu",
         batch_size: int = 1,
         amp: bool = False,
+        search_range: Optional[int] = None,
         **model_kwargs: Any,
     ):
         if batch_size < 1:
@@ -76,14 +80,23 @@ class NetworkPipeline(Pipeline):
         self.batch_size = int(batch_size)
         # bf16 where it is native; a CPU that emulates it would run many times slower than float32
         self.amp = bool(amp) and bf16_native(str(self.device))
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(INIT_SEED)
-            self.model = create_model(model_name, **model_kwargs)
+        self.model = self._create(model_name, model_kwargs)
+        step = getattr(self.model, "MAXDISP_STEP", None)
+        if search_range is not None and step and "maxdisp" not in model_kwargs:
+            want = -(-int(search_range) // step) * step
+            if want != self.cfg["maxdisp"]:
+                self.model = self._create(model_name, dict(model_kwargs, maxdisp=want))
         self.weights_info: Optional[Dict[str, Any]] = None
         if weights is not None:
             self.weights_info = load_checkpoint(self.model, weights)
             self._warn_if_trained_otherwise(self.weights_info.get("cfg"))
         self.model.eval().to(self.device)
+
+    @staticmethod
+    def _create(model_name: str, model_kwargs: Dict[str, Any]) -> torch.nn.Module:
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(INIT_SEED)
+            return create_model(model_name, **model_kwargs)
 
     def _warn_if_trained_otherwise(self, saved: Optional[Dict[str, Any]]) -> None:
         """A gstereo checkpoint records the settings it was trained with: say when this run differs."""
@@ -138,8 +151,8 @@ class NetworkPipeline(Pipeline):
     def predict(self, left, right, hints=None, hint_mask=None, k=10.0, c=1.0, max_disp=192) -> np.ndarray:
         """(H, W, 3) uint8 RGB pair (+ (H, W) hints and bool mask) -> (H, W) float32 disparity.
 
-        The search range is the model's ``cfg["maxdisp"]``; ``max_disp`` is not used (networks
-        are built for one range: pass ``maxdisp=`` when creating the pipeline to change it).
+        The search range is the model's ``cfg["maxdisp"]``, fixed when the pipeline is created
+        (``search_range`` / ``maxdisp``); ``max_disp`` here is not used.
         """
         return self._forward([(left, right, hints, hint_mask)], k, c)[0]
 
@@ -175,8 +188,8 @@ class NetworkPipeline(Pipeline):
 
 
 def _register(model_name: str) -> None:
-    def make(weights=None, device="cpu", batch_size=1, amp=False, **model_kwargs) -> NetworkPipeline:
-        return NetworkPipeline(model_name, weights, device, batch_size, amp, **model_kwargs)
+    def make(weights=None, device="cpu", batch_size=1, amp=False, search_range=None, **model_kwargs) -> NetworkPipeline:
+        return NetworkPipeline(model_name, weights, device, batch_size, amp, search_range, **model_kwargs)
 
     make.__doc__ = f"{model_name} network (gstereo.networks) as a pipeline."
     PIPELINES.register(model_name)(make)

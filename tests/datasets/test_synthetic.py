@@ -136,3 +136,23 @@ class TestSyntheticDomains:
             stats[dom] = (np.mean(sat), np.mean(resid))
         assert stats["target"][0] < 0.7 * stats["source"][0]
         assert stats["target"][1] > 3 * stats["source"][1]
+
+
+def test_rendered_pairs_are_cached_and_copied(monkeypatch):
+    """A pair is rendered once per process; each read is a copy, so a caller that writes into it
+    changes nothing for the next; beyond the byte budget the oldest pairs are dropped."""
+    from gstereo.datasets import synthetic
+
+    monkeypatch.setattr(synthetic, "_RENDERED", synthetic.OrderedDict())
+    calls = []
+    real = synthetic.generate
+    monkeypatch.setattr(synthetic, "generate", lambda *a: calls.append(a) or real(*a))
+    ds = create_dataset("synthetic", n=3, height=32, width=64, max_disp=16, seed=5)
+    a = ds[0]
+    a.left[:] = 0
+    b = ds[0]
+    assert len(calls) == 1 and b.left.any() and np.array_equal(b.disp, real(*calls[0]).disp)
+    one = synthetic._nbytes(b)
+    monkeypatch.setattr(synthetic, "CACHE_BYTES", 2 * one)
+    ds[1], ds[2], ds[0]
+    assert len(calls) == 4 and len(synthetic._RENDERED) == 2  # pair 0 had left the cache

@@ -133,6 +133,21 @@ class TestCorrelationAndWarp:
         w = warp(r, torch.full((1, 1, 3, 10), 2.0))
         assert torch.allclose(w[..., 2:], r[..., :-2], atol=1e-5)
 
+    @pytest.mark.parametrize("W,md", [(10, 5), (3, 5), (23, 2), (40, 4)])
+    def test_matches_the_definition(self, W, md):
+        """The tiled-GEMM correlation equals the definition, a loop over displacements, for widths
+        below, at and between multiples of the tile; its gradients pass gradcheck (float64)."""
+        torch.manual_seed(W)
+        l = torch.randn(2, 3, 4, W, dtype=torch.float64, requires_grad=True)
+        r = torch.randn(2, 3, 4, W, dtype=torch.float64, requires_grad=True)
+        want = torch.zeros(2, 2 * md + 1, 4, W, dtype=torch.float64)
+        for c in range(2 * md + 1):
+            for x in range(W):
+                if 0 <= x + c - md < W:
+                    want[:, c, :, x] = (l[:, :, :, x] * r[:, :, :, x + c - md]).mean(1)
+        assert torch.allclose(correlation1d(l, r, md), want, atol=1e-12)
+        assert torch.autograd.gradcheck(lambda a, b: correlation1d(a, b, md), (l, r))
+
 
 def test_feature_msra_init_matches_caffe_filler():
     """Every (de)convolution: weights ~ N(0, sqrt(2 / fan_in)), zero biases (Caffe ``msra``)."""

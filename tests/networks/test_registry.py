@@ -119,6 +119,18 @@ def test_pipeline_names_its_settings_and_warns_on_a_trained_mismatch(tmp_path):
         create_pipeline("psmnet-tiny", weights=str(path), maxdisp=64, guide_mode="average")
 
 
+def test_search_range_sets_psmnet_maxdisp_only():
+    """A run's disparity range becomes PSMNet's maxdisp (rounded up to 16) unless maxdisp is given;
+    iResNet's range is fixed by its architecture and stays; the weights load either way."""
+    assert create_pipeline("psmnet-tiny", search_range=100).cfg["maxdisp"] == 112
+    assert create_pipeline("psmnet-tiny", search_range=48).cfg["maxdisp"] == 48
+    assert create_pipeline("psmnet-tiny", search_range=100, maxdisp=64).cfg["maxdisp"] == 64
+    assert create_pipeline("iresnet-tiny", search_range=48).cfg["max_disp"] == 192
+    a = create_pipeline("psmnet-tiny", search_range=48).model.state_dict()
+    b = create_pipeline("psmnet-tiny").model.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in b)  # the same seeded initialisation
+
+
 @pytest.mark.parametrize("opt, allowed", [("guide_mode=bilinear", "nearest, average"),
                                           ("align_corners=maybe", "'demo', True, False")])
 def test_cli_bad_setting_is_one_line_exit_2(opt, allowed, tmp_path, monkeypatch, capsys):
