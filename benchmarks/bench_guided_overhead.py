@@ -10,8 +10,8 @@ seed; process CPU seconds per step (steadier than wall time on a shared machine)
 trainer's step callback, the first ``--warmup`` steps of each run left out, the median of the
 rest; guide none and train alternate ``--repeats`` times. Inference: one eval forward per network
 at ``--size`` with and without 5% hints, alternating, median (bf16 where the pipeline takes it:
-CPUs with native bf16); SGM: :func:`gstereo.sgm.sgm` on the same size with and without the hints,
-numba warmed up.
+CPUs with native bf16); SGM: :func:`gstereo.sgm.sgm` at ``--sgm-size`` / ``--sgm-disp`` (the
+issue's KITTI size, 375x1242, D = 128) with and without 5% hints, numba warmed up.
 Prints each case's ratio guided / unguided (goal: <= 1.03). ``--flush-denormal`` sets
 ``torch.set_flush_denormal(True)`` first (flush-to-zero), to tell denormal slowdowns apart.
 """
@@ -69,6 +69,8 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=3, help="first steps of each run left out")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--size", default="256x512", help="inference image HxW")
+    ap.add_argument("--sgm-size", default="375x1242", help="SGM image HxW")
+    ap.add_argument("--sgm-disp", type=int, default=128, help="SGM disparities D")
     ap.add_argument("--amp", action=argparse.BooleanOptionalAction, default=None,
                     help="bf16 autocast forced on / off (default: the recipe's, off on CPUs that only emulate bf16)")
     ap.add_argument("--flush-denormal", action="store_true")
@@ -100,14 +102,16 @@ def main() -> None:
 
             infer(True)  # oneDNN kernels created
             rows.append((f"infer {net} {h}x{w}", _alternate(infer, 2 * a.repeats)))
-        sgm(left, right, 48, hints, mask)  # numba compile / cache load
+        sh, sw = (int(x) for x in a.sgm_size.split("x"))
+        sl, sr, shints, smask = _inputs(sh, sw, 0.05, a.sgm_disp)
+        sgm(sl, sr, a.sgm_disp, shints, smask)  # numba compile / cache load
 
         def run_sgm(g: bool) -> float:
             t0 = time.process_time()
-            sgm(left, right, 48, hints if g else None, mask if g else None)
+            sgm(sl, sr, a.sgm_disp, shints if g else None, smask if g else None)
             return time.process_time() - t0
 
-        rows.append((f"sgm {h}x{w} D=48", _alternate(run_sgm, 2 * a.repeats)))
+        rows.append((f"sgm {sh}x{sw} D={a.sgm_disp}", _alternate(run_sgm, 2 * a.repeats)))
     amp = {None: "recipe default", True: "bf16 forced", False: "off"}[a.amp]
     print(f"threads {a.threads}, amp {amp} (bf16 native here: {bf16_native()}), flush denormal {a.flush_denormal}; "
           "process CPU seconds (training: per step), medians of alternating runs")

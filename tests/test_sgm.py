@@ -159,6 +159,23 @@ class TestModulation:
                               10, 1, "dissimilarity").flatten().numpy()
         np.testing.assert_array_equal(out[2, 3], np.rint(cost[2, 3] * w).astype(np.uint16))
 
+    @pytest.mark.parametrize("k, c", [(10, 1), (100, 0.3), (2.5, 10)])
+    def test_windowed_weights_equal_the_dense_formula(self, k, c):
+        """Only bins within 7 c of a hint get the Gaussian; the others get k: the result equals
+        Eq. 4 evaluated on every bin, bit for bit (hints at 0, between bins and near D included)."""
+        rng = np.random.default_rng(3)
+        cost = rng.integers(0, 25, (6, 40, 64)).astype(np.uint16)
+        hints = (rng.random((6, 40)) * 66 - 1).clip(0).astype(np.float32)
+        hints[0, :4] = [0.0, 0.5, 63.0, 63.75]
+        mask = rng.random((6, 40)) < 0.5
+        mask[0, :4] = True
+        out = modulate_cost(cost, hints, mask, k=k, c=c)
+        ys, xs = np.nonzero(mask)
+        w = modulation_weight(torch.from_numpy(hints[ys, xs]).view(1, 1, 1, -1), torch.ones(1, 1, 1, len(ys)),
+                              torch.arange(64.0), k, c, "dissimilarity")[0, :, 0].t().numpy()
+        want = np.clip(np.rint(cost[ys, xs].astype(np.float32) * w), 0, 65535).astype(np.uint16)
+        np.testing.assert_array_equal(out[ys, xs], want)
+
     def test_feature_density_zero_equals_unguided(self):
         left, right, _ = _random_dot_pair(seed=4)
         base = sgm(left, right, 32)

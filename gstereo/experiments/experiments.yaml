@@ -448,7 +448,7 @@ profiles:
     # Budget (batch 4, 128x256) on 2 cores without native bf16 (float32, see gstereo/precision.py; 2 worker
     # processes of 1 thread): tiny PSMNet ~0.8 s/step, tiny iResNet ~0.85 s/step, tiny RAFT ~1.1 s/step.
     recipes:
-      sceneflow: {recipe: cpu-tiny, steps: 120, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 150}, raft: {steps: 30, amp: false}}}
+      sceneflow: {recipe: cpu-tiny, steps: 120, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 120}, raft: {steps: 30, amp: false}}}
       kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 30}
       middlebury: *tiny_ft
       eth3d: *tiny_ft

@@ -1,15 +1,18 @@
 """Guided SGM: the paper's dissimilarity modulation (Eq. 4) on the hinted pixels of a cost volume.
 
-The Gaussian lives in :func:`gstereo.guidance.modulate`; this module only gathers the N hinted
-cost rows into a (1, D, 1, N) tensor, calls it with ``kind="dissimilarity"`` and scatters back,
-so unhinted pixels are never touched (modulating the dense volume costs 50x more).
-:func:`hints_to_right` moves hints to the right view, to guide its SGM the same way.
+The Gaussian lives in :func:`gstereo.guidance.modulation_weight`; this module asks it for the
+weights of the bins within :data:`WINDOW` c of each hint only (beyond, the weight is exactly k in
+float32: 1 - exp(-18) rounds to 1) and multiplies the N hinted cost rows in place, so unhinted
+pixels are never touched (modulating the dense volume costs 50x more, every bin of the hinted
+rows through torch 3x more). :func:`hints_to_right` moves hints to the right view, to guide its
+SGM the same way.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import torch
+from numba import njit
 
 from .. import guidance
 from ..errors import GStereoError
@@ -37,27 +40,51 @@ def modulate_cost(
     if hints.shape != cost.shape[:2] or hint_mask.shape != cost.shape[:2]:
         raise GStereoError(f"hints {hints.shape} / mask {hint_mask.shape} do not match the cost {cost.shape}")
     out = cost if inplace else cost.copy()
-    idx = np.flatnonzero(hint_mask)
-    if idx.size == 0:
+    ys, xs = np.nonzero(hint_mask)
+    if ys.size == 0:
         return out
-    H, W, D = cost.shape
-    flat = out.reshape(H * W, D)  # a view: out is C-contiguous
-    rows = flat[idx].astype(np.float32)  # N x D
-    vol = torch.from_numpy(rows).t().reshape(1, D, 1, -1)  # 1 x D x 1 x N, a view of rows
-    g = torch.from_numpy(hints.reshape(-1)[idx].astype(np.float32)).view(1, 1, 1, -1)
-    v = torch.ones_like(g)
-    # a few MB of work: torch's thread pool costs more than it saves (0.14 s vs 0.01 s for
-    # 13k hints on a busy 2-core machine), so run it on this thread only
-    threads = torch.get_num_threads()
+    g = hints[ys, xs].astype(np.float32)
+    # bins base + j, j < n, of each hint: |d - g| <= WINDOW c; the rest get weight k (exactly, float32)
+    reach = int(np.ceil(WINDOW * c))
+    base = np.maximum(np.floor(g).astype(np.int64) - reach, 0)
+    frac = torch.from_numpy(g - base.astype(np.float32)).view(1, 1, 1, -1)  # exact: 0 <= base <= g
+    threads = torch.get_num_threads()  # a few kB of work: the thread pool would cost more
     torch.set_num_threads(1)
     try:
-        guidance.modulate(vol, g, v, k=k, c=c, kind="dissimilarity", inplace=True)  # writes rows
+        w = guidance.modulation_weight(frac, torch.ones_like(frac), torch.arange(2 * reach + 2, dtype=torch.float32),
+                                       k=k, c=c, kind="dissimilarity")  # 1 x n x 1 x N, bin j: d - g = j - frac
     finally:
         torch.set_num_threads(threads)
-    if np.issubdtype(cost.dtype, np.integer):
-        np.clip(np.rint(rows, out=rows), 0, np.iinfo(cost.dtype).max, out=rows)
-    flat[idx] = rows.astype(cost.dtype)
+    imax = np.float32(np.iinfo(cost.dtype).max if np.issubdtype(cost.dtype, np.integer) else np.inf)
+    _apply(out, ys, xs, base, np.ascontiguousarray(w[0, :, 0].t().numpy()), np.float32(k), imax,
+           np.issubdtype(cost.dtype, np.integer))
     return out
+
+
+WINDOW = 7.0  # c: beyond 5.9 c the dissimilarity weight rounds to k in float32
+
+
+@njit(cache=True)
+def _apply(cost, ys, xs, base, win, k, imax, integer):
+    """cost[y, x, d] *= weight (float32; rounded and saturated for integer costs), the weight of
+    bin d being win[i, d - base[i]] inside the window, k outside."""
+    D = cost.shape[2]
+    n = win.shape[1]
+    for i in range(ys.shape[0]):
+        row = cost[ys[i], xs[i]]
+        lo, hi = min(base[i], D), min(base[i] + n, D)
+        for d in range(lo):
+            row[d] = _scaled(row[d], k, imax, integer)
+        for d in range(lo, hi):
+            row[d] = _scaled(row[d], win[i, d - lo], imax, integer)
+        for d in range(hi, D):
+            row[d] = _scaled(row[d], k, imax, integer)
+
+
+@njit(cache=True, inline="always")
+def _scaled(c, w, imax, integer):
+    v = np.float32(c) * w
+    return min(np.rint(v), imax) if integer else v
 
 
 def hints_to_right(hints: np.ndarray, hint_mask: np.ndarray):
@@ -72,12 +99,20 @@ def hints_to_right(hints: np.ndarray, hint_mask: np.ndarray):
     """
     if hints.shape != hint_mask.shape or hints.ndim != 2:
         raise GStereoError(f"hints {hints.shape} and mask {hint_mask.shape} must be equal (H, W) maps")
-    ys, xs = np.nonzero(hint_mask)
-    g = hints[ys, xs].astype(np.float32)
-    xr = np.rint(xs - g).astype(np.int64)
-    keep = xr >= 0
-    ys, xr, g = ys[keep], xr[keep], g[keep]
-    best = np.full(hints.shape, -1.0, np.float32)  # hints are >= 0 (check_hints)
-    np.maximum.at(best, (ys, xr), g)  # the largest disparity wins
-    mask = best >= 0
-    return np.where(mask, best, np.float32(0)), mask
+    return _to_right(hints.astype(np.float32, copy=False), hint_mask.astype(np.bool_, copy=False))
+
+
+@njit(cache=True)
+def _to_right(hints, mask):
+    H, W = hints.shape
+    out = np.zeros((H, W), np.float32)
+    seen = np.zeros((H, W), np.bool_)
+    for y in range(H):
+        for x in range(W):
+            if mask[y, x]:
+                g = hints[y, x]
+                xr = int(np.rint(np.float64(x) - np.float64(g)))
+                if xr >= 0 and (not seen[y, xr] or g > out[y, xr]):  # the largest disparity wins
+                    out[y, xr] = g
+                    seen[y, xr] = True
+    return out, seen

@@ -76,20 +76,28 @@ def fill_invalid(disp: np.ndarray, valid: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def _agree(disp, ys, xs, g, radius, tol):
     H, W = disp.shape
-    near = np.full((H, W), np.inf, np.float32)  # squared distance to the nearest hint
+    big = radius * radius + 1
+    near = np.full((H, W), big, np.int32)  # squared distance to the nearest hint (big: none in reach)
     val = np.zeros((H, W), np.float32)  # that hint's disparity
-    r2 = radius * radius
-    for i in range(ys.shape[0]):
-        for y in range(max(ys[i] - radius, 0), min(ys[i] + radius + 1, H)):
-            for x in range(max(xs[i] - radius, 0), min(xs[i] + radius + 1, W)):
-                d2 = np.float32((y - ys[i]) ** 2 + (x - xs[i]) ** 2)
-                if d2 <= r2 and d2 < near[y, x]:
-                    near[y, x] = d2
-                    val[y, x] = g[i]
+    half = np.empty(2 * radius + 1, np.int64)  # the disk's half width on each row
+    for t in range(2 * radius + 1):
+        half[t] = int(np.sqrt(radius * radius - (t - radius) ** 2) + 1e-9)
+    for i in range(ys.shape[0]):  # raster order, strict <: ties go to the first hint
+        for t in range(2 * radius + 1):
+            y = ys[i] + t - radius
+            if y < 0 or y >= H:
+                continue
+            dy2 = (t - radius) * (t - radius)
+            near_y, val_y = near[y], val[y]
+            for x in range(max(xs[i] - half[t], 0), min(xs[i] + half[t] + 1, W)):
+                d2 = dy2 + (x - xs[i]) * (x - xs[i])
+                if d2 < near_y[x]:
+                    near_y[x] = d2
+                    val_y[x] = g[i]
     ok = np.zeros((H, W), np.bool_)
     for y in range(H):
         for x in range(W):
-            ok[y, x] = near[y, x] <= r2 and abs(disp[y, x] - val[y, x]) <= tol
+            ok[y, x] = near[y, x] < big and abs(disp[y, x] - val[y, x]) <= tol
     return ok
 
 
