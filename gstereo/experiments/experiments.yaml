@@ -445,11 +445,12 @@ profiles:
       psmnet: {pipeline: psmnet-tiny, kwargs: {guide_mode: nearest, maxdisp: 48}, eval_kwargs: {amp: true}}
       raft: {pipeline: raft-stereo-tiny, kwargs: {guide_mode: nearest}}
     # fixed step counts, no time cap: a resumed or sharded reproduction trains the same weights.
-    # Budget (batch 4, 128x256) on 2 cores without native bf16 (float32, see gstereo/precision.py; 2 worker
-    # processes of 1 thread): tiny PSMNet ~0.8 s/step, tiny iResNet ~0.85 s/step, tiny RAFT ~1.1 s/step.
+    # Batch 3 (the paper's PSMNet batch), crops 128x256. Budget on 2 cores without native bf16 (float32,
+    # see gstereo/precision.py; 2 worker processes of 1 thread): tiny PSMNet ~0.6 s/step, tiny iResNet
+    # ~0.65 s/step, tiny RAFT ~0.8 s/step.
     recipes:
-      sceneflow: {recipe: cpu-tiny, steps: 120, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 120}, raft: {steps: 30, amp: false}}}
-      kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 30}
+      sceneflow: {recipe: cpu-tiny, steps: 120, batch_size: 3, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 120}, raft: {steps: 30, amp: false}}}
+      kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 30, batch_size: 3}
       middlebury: *tiny_ft
       eth3d: *tiny_ft
       # not the paper's 10:1 ratio of -ft to -ft-gd-tr epochs: at this scale every fine-tune is one

@@ -1,8 +1,8 @@
 """Run a matrix on several worker processes (``gstereo reproduce --jobs N``).
 
 Runs are grouped as shards group them (by the first training of their dependency chain, so every
-checkpoint is made by one worker), and the groups are handed out largest first to whichever
-worker is free. Each worker is a fresh (spawned) process with its own torch thread count: on a
+checkpoint is made by one worker), and the groups are handed out longest first (estimated from
+their runs and training steps) to whichever worker is free. Each worker is a fresh (spawned) process with its own torch thread count: on a
 small CPU, N single-threaded trainings side by side waste none of the synchronisation that N
 threads inside one small convolution do. Every event of a worker (log lines, training steps)
 comes back to the parent's :class:`~gstereo.experiments.progress.JobProgress` through a queue.
@@ -23,7 +23,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 from ..errors import GStereoError
 from .matrix import Matrix
 from .progress import JobProgress
-from .runner import TRAIN_COST, RunFn, Summary, TrainFn, execute
+from .runner import RunFn, Summary, TrainFn, execute, work_groups
 
 _QUEUE: Any = None  # the worker's end of the event queue (set by _init)
 _INTERRUPTED = False  # set in a worker by its first SIGINT: it then starts no new group
@@ -157,11 +157,8 @@ def execute_parallel(
 ) -> Summary:
     """:func:`~gstereo.experiments.runner.execute` on ``jobs`` worker processes of ``threads`` torch
     threads each (default: the cores shared out); ``run_fn`` / ``train_fn`` must be picklable."""
-    groups: Dict[str, List[str]] = {}
-    for rid in run_ids:
-        groups.setdefault(matrix.root(rid), []).append(rid)
-    cost = {g: len(ids) + TRAIN_COST * len(matrix.trains_for(ids)) for g, ids in groups.items()}
-    order = sorted(groups, key=lambda g: (-cost[g], g))
+    groups, cost = work_groups(matrix, run_ids)
+    order = sorted(groups, key=lambda g: (-cost[g], g))  # longest first
     threads = threads or max(1, (os.cpu_count() or 1) // jobs)
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()

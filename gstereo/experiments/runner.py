@@ -31,7 +31,8 @@ if TYPE_CHECKING:  # the trainer's progress callback; importing it at run time w
 
 RunFn = Callable[[Dict[str, Any], Path], Dict[str, Any]]
 TrainFn = Callable[[Dict[str, Any], Optional["StepFn"]], Any]  # (TrainConfig kwargs, on_step) -> checkpoint
-TRAIN_COST = 50  # a training weighs this many evaluation runs when balancing shards
+TRAIN_COST = 50  # a training of unknown length weighs this many evaluation runs when balancing work
+STEP_COST = 0.6  # a step of a fixed-length training (`steps`) weighs this many runs (cpu profile, measured)
 DONE = "done.json"
 
 
@@ -53,17 +54,30 @@ def shard_runs(matrix: Matrix, run_ids: Sequence[str], shard: Tuple[int, int]) -
     i, n = shard
     if n == 1:
         return list(run_ids)
-    groups: Dict[str, List[str]] = {}
-    for rid in run_ids:
-        groups.setdefault(matrix.root(rid), []).append(rid)
-    cost = {g: len(ids) + TRAIN_COST * len(matrix.trains_for(ids)) for g, ids in groups.items()}
-    load = [0] * n
+    groups, cost = work_groups(matrix, run_ids)
+    load = [0.0] * n
     owner: Dict[str, int] = {}
     for g in sorted(groups, key=lambda g: (-cost[g], g)):
         s = min(range(n), key=lambda s: (load[s], s))
         owner[g] = s
         load[s] += cost[g]
     return [rid for rid in run_ids if owner[matrix.root(rid)] == i]
+
+
+def work_groups(matrix: Matrix, run_ids: Sequence[str]) -> Tuple[Dict[str, List[str]], Dict[str, float]]:
+    """Runs grouped by the first training of their dependency chain (one worker or shard makes each
+    checkpoint), and each group's estimated cost in evaluation runs: its runs, plus each training at
+    ``STEP_COST`` per step (``TRAIN_COST`` when its length is in epochs). Progress does not enter:
+    every shard of a job computes the same partition."""
+    groups: Dict[str, List[str]] = {}
+    for rid in run_ids:
+        groups.setdefault(matrix.root(rid), []).append(rid)
+
+    def train_cost(t: str) -> float:
+        steps = matrix.trains[t].config.get("steps")
+        return STEP_COST * steps if steps else TRAIN_COST
+
+    return groups, {g: len(ids) + sum(train_cost(t) for t in matrix.trains_for(ids)) for g, ids in groups.items()}
 
 
 def record_done(results_dir: Path, rid: str) -> bool:

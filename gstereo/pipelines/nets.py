@@ -89,7 +89,7 @@ class NetworkPipeline(Pipeline):
         self.weights_info: Optional[Dict[str, Any]] = None
         if weights is not None:
             self.weights_info = load_checkpoint(self.model, weights)
-            self._warn_if_trained_otherwise(self.weights_info.get("cfg"))
+            self._warn_if_trained_otherwise(self.weights_info.get("cfg"), model_kwargs)
         self.model.eval().to(self.device)
 
     @staticmethod
@@ -98,10 +98,11 @@ class NetworkPipeline(Pipeline):
             torch.manual_seed(INIT_SEED)
             return create_model(model_name, **model_kwargs)
 
-    def _warn_if_trained_otherwise(self, saved: Optional[Dict[str, Any]]) -> None:
-        """A gstereo checkpoint records the settings it was trained with: say when this run differs."""
+    def _warn_if_trained_otherwise(self, saved: Optional[Dict[str, Any]], given: Dict[str, Any]) -> None:
+        """A gstereo checkpoint records the settings it was trained with: say when this run's
+        default differs (a setting the caller gave, e.g. the resampling table's, is deliberate)."""
         for key in SETTINGS:
-            if saved and key in saved and key in self.cfg and saved[key] != self.cfg[key]:
+            if saved and key in saved and key in self.cfg and key not in given and saved[key] != self.cfg[key]:
                 warnings.warn(f"{self.weights_info['path']} was trained with {key}={saved[key]!r}, this run "
                               f"uses {self.cfg[key]!r} (--model-opt {key}={saved[key]} to match)")
 

@@ -253,6 +253,28 @@ def test_optimised_inference_equals_the_plain_path(name, maxdisp):
     assert (out - ref).abs().max() < 1e-6 and ref.std() > 0.1
 
 
+@pytest.mark.parametrize("transposed,stride", [(False, 1), (False, 2), (True, 2)])
+def test_small_3d_convolutions_through_onednn_equal_the_plain_ones(transposed, stride):
+    """One image whose C * D * H is at most 20480 (PyTorch's reference 3D kernel) convolves with its
+    spatial axes reversed (oneDNN): the same convolution, up to float32 rounding."""
+    from gstereo.networks.psmnet import _reference_kernel
+
+    torch.manual_seed(0)
+    C = 8
+    conv = (torch.nn.ConvTranspose3d(C, C, 3, stride, padding=1, output_padding=1, bias=False) if transposed
+            else torch.nn.Conv3d(C, C, 3, stride, padding=1, bias=False))
+    block = ConvBN(conv, torch.nn.BatchNorm3d(C)).eval()
+    block[1].running_mean.uniform_(-1, 1), block[1].running_var.uniform_(0.5, 2), block[1].weight.data.uniform_(0.5, 2)
+    x = torch.randn(1, C, 12, 24, 128)
+    assert _reference_kernel(x)
+    with torch.no_grad():
+        ref = torch.nn.Sequential.forward(block, x)
+    with torch.inference_mode():
+        out = block(x)
+    assert out.shape == ref.shape and out.is_contiguous()
+    assert torch.allclose(out, ref, rtol=1e-4, atol=1e-4)
+
+
 def test_guided_correction_gives_the_convolution_of_the_guided_volume():
     torch.manual_seed(0)
     m = create_model("psmnet-tiny", maxdisp=64).eval()

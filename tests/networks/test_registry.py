@@ -117,6 +117,7 @@ def test_pipeline_names_its_settings_and_warns_on_a_trained_mismatch(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         create_pipeline("psmnet-tiny", weights=str(path), maxdisp=64, guide_mode="average")
+        create_pipeline("psmnet-tiny", weights=str(path), maxdisp=64, guide_mode="nearest")  # asked for
 
 
 def test_search_range_sets_psmnet_maxdisp_only():
