@@ -35,6 +35,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+from torch.nn.modules.utils import _triple
 
 from .. import guidance
 from ..errors import GStereoError
@@ -94,16 +95,17 @@ class ConvBN(nn.Sequential):
         shape = [1] * conv.weight.dim()
         shape[1 if transposed else 0] = -1  # the output-channel axis of the weight
         weight = conv.weight * scale.view(shape)
-        if x.dim() == 5 and x.device.type == "cpu" and not torch.is_grad_enabled() and _reference_kernel(x):
-            return _conv3d(x.permute(0, 1, 4, 3, 2), weight.permute(0, 1, 4, 3, 2), bias, conv, reverse=True
-                           ).permute(0, 1, 4, 3, 2).contiguous()
-        return _conv3d(x, weight, bias, conv) if x.dim() == 5 else conv._conv_forward(x, weight, bias)
+        if x.dim() == 5:
+            return conv3d(x, weight, bias, conv.stride, conv.padding, conv.dilation, conv.groups,
+                          conv.output_padding if transposed else None)
+        return conv._conv_forward(x, weight, bias)
 
 
 # PyTorch's CPU convolution takes its reference kernel (several times slower than oneDNN's) for a
 # float32 3D convolution of one image when N * C * size(2) * size(3) <= 20480 (ConvParams::use_mkldnn,
-# "for some case, native is faster"): the small hourglass levels at inference. Reversing the spatial
-# axes (D, H, W) -> (W, H, D) computes the same convolution through oneDNN: 4-6x faster on those levels.
+# "for some case, native is faster"): the small hourglass levels and the volume's edge planes at
+# inference. Reversing the spatial axes (D, H, W) -> (W, H, D) computes the same convolution through
+# oneDNN: 4-6x faster there.
 _ONEDNN_MIN = 20480
 
 
@@ -113,15 +115,22 @@ def _reference_kernel(x: torch.Tensor) -> bool:
     return B == 1 and x.dtype == torch.float32 and B * C * D * H <= _ONEDNN_MIN < B * C * W * H
 
 
-def _conv3d(x: torch.Tensor, weight: torch.Tensor, bias: Optional[torch.Tensor], conv: nn.Module,
-            reverse: bool = False) -> torch.Tensor:
-    """``conv``'s 3D (transposed) convolution with ``weight`` / ``bias``; ``reverse``: x and weight
-    have their spatial axes reversed, so are the module's per-axis settings."""
-    flip = (lambda t: tuple(reversed(t))) if reverse else tuple
-    if isinstance(conv, nn.ConvTranspose3d):
-        return F.conv_transpose3d(x, weight, bias, flip(conv.stride), flip(conv.padding), flip(conv.output_padding),
-                                  conv.groups, flip(conv.dilation))
-    return F.conv3d(x, weight, bias, flip(conv.stride), flip(conv.padding), flip(conv.dilation), conv.groups)
+def conv3d(x: torch.Tensor, weight: torch.Tensor, bias: Optional[torch.Tensor] = None, stride=1, padding=0,
+           dilation=1, groups: int = 1, output_padding=None) -> torch.Tensor:
+    """``F.conv3d`` (``F.conv_transpose3d`` when ``output_padding`` is given) of (B, C, D, H, W) ``x``;
+    without autograd on CPU, where PyTorch would take its reference kernel, computed with the
+    spatial axes reversed (the same convolution, through oneDNN; output contiguous)."""
+    args = [_triple(a) for a in (stride, padding, dilation)] + ([_triple(output_padding)] if output_padding is not None else [])
+    rev = x.device.type == "cpu" and not torch.is_grad_enabled() and _reference_kernel(x)
+    if rev:
+        x, weight = x.permute(0, 1, 4, 3, 2), weight.permute(0, 1, 4, 3, 2)
+        args = [a[::-1] for a in args]
+    if output_padding is None:
+        out = F.conv3d(x, weight, bias, *args, groups)
+    else:
+        st, pad, dil, opad = args
+        out = F.conv_transpose3d(x, weight, bias, st, pad, opad, groups, dil)
+    return out.permute(0, 1, 4, 3, 2).contiguous() if rev else out
 
 
 class ScoreConv3d(nn.Conv3d):
@@ -357,14 +366,14 @@ def concat_conv3d(left: torch.Tensor, right: torch.Tensor, weight: torch.Tensor,
             mask = (torch.arange(W, device=left.device) >= d).to(left.dtype)
             vols.append(torch.cat((left * mask, F.pad(right, (d, 0))[..., :W]), 1))
         return torch.stack(vols, 2)  # B x 2C x len(ds) x H x W
-    out[:, :, :1] = F.conv3d(planes((0, 1)), weight[:, :, 1:], padding=(0, 1, 1)).to(acc)
-    out[:, :, D - 1 :] = F.conv3d(planes((D - 2, D - 1)), weight[:, :, :2], padding=(0, 1, 1)).to(acc)
+    out[:, :, :1] = conv3d(planes((0, 1)), weight[:, :, 1:], padding=(0, 1, 1)).to(acc)
+    out[:, :, D - 1 :] = conv3d(planes((D - 2, D - 1)), weight[:, :, :2], padding=(0, 1, 1)).to(acc)
     xs = torch.arange(W - 2, W, device=left.device)
     src = xs.view(1, 2) - torch.arange(D, device=left.device).view(D, 1)  # D x 2: x - d
     mask = (src >= 0).to(left.dtype)
     lcol = left[..., W - 2 :].unsqueeze(2) * mask.view(1, 1, D, 1, 2)
     rcol = right[..., src.clamp(min=0)].permute(0, 1, 3, 2, 4) * mask.view(1, 1, D, 1, 2)  # B x C x D x H x 2
-    out[..., W - 1 :] = F.conv3d(torch.cat((lcol, rcol), 1), weight[..., :2], padding=(1, 1, 0)).to(acc)
+    out[..., W - 1 :] = conv3d(torch.cat((lcol, rcol), 1), weight[..., :2], padding=(1, 1, 0)).to(acc)
     return out.to(dtype)
 
 
@@ -395,13 +404,14 @@ def guided_correction(out: torch.Tensor, left: torch.Tensor, right: torch.Tensor
     z = z.permute(0, 1, 3, 2).reshape(-1, 6 * C, D)  # N x (c, a) x D
     taps = weight.permute(3, 4, 0, 1, 2).reshape(9 * O, 6 * C)  # (b, e, o) x (c, a)
     contrib = torch.matmul(taps.to(z.dtype), z).view(-1, 3, 3, O, D)  # N x b x e x O x D
-    view = out.permute(0, 3, 4, 1, 2)  # B x H x W x O x D
-    for b in range(3):
-        for e in range(3):
-            yo, xo = yi - (b - 1), xi - (e - 1)
-            ok = (yo >= 0) & (yo < H) & (xo >= 0) & (xo < W)
-            view.index_put_((bi[ok], yo[ok], xo[ok]), contrib[ok, b, e].to(out.dtype), accumulate=True)
-    return out
+    # tap (b, e) of cell (y, x) lands on (y - b + 1, x - e + 1): one scatter into a zero-padded
+    # B x (H + 2) x (W + 2) x O x D buffer, whose border takes the taps that leave the map
+    tap = torch.arange(3, device=out.device)
+    yo = (yi.view(-1, 1, 1) + 2 - tap.view(1, 3, 1)).expand(-1, 3, 3)
+    xo = (xi.view(-1, 1, 1) + 2 - tap.view(1, 1, 3)).expand(-1, 3, 3)
+    delta = out.new_zeros(B, H + 2, W + 2, O, D)
+    delta.index_put_((bi.view(-1, 1, 1).expand(-1, 3, 3), yo, xo), contrib.to(out.dtype), accumulate=True)
+    return out.add_(delta[:, 1:-1, 1:-1].permute(0, 3, 4, 1, 2))
 
 
 class PSMNet(StereoNet):
