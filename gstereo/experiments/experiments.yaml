@@ -440,16 +440,16 @@ profiles:
     defaults: {device: cpu, max_disp: 48}
     networks:
       iresnet: {pipeline: iresnet-tiny, kwargs: {guide_mode: nearest}, eval_kwargs: {amp: true}}
-      # maxdisp 48: the synthetic pairs' range (12 bins at 1/4); a run on real data searches its own
-      # max_disp (PSMNet's weights do not depend on the range)
-      psmnet: {pipeline: psmnet-tiny, kwargs: {guide_mode: nearest, maxdisp: 48}, eval_kwargs: {amp: true}}
+      # maxdisp: trained at 48, the synthetic pairs' range (12 bins at 1/4); null at evaluation, so
+      # that each run searches its own max_disp (192 on KITTI): PSMNet's weights do not depend on it
+      psmnet: {pipeline: psmnet-tiny, kwargs: {guide_mode: nearest, maxdisp: 48}, eval_kwargs: {amp: true, maxdisp: null}}
       raft: {pipeline: raft-stereo-tiny, kwargs: {guide_mode: nearest}}
     # fixed step counts, no time cap: a resumed or sharded reproduction trains the same weights.
     # Batch 3 (the paper's PSMNet batch), crops 128x256. Budget on 2 cores without native bf16 (float32,
     # see gstereo/precision.py; 2 worker processes of 1 thread): tiny PSMNet ~0.6 s/step, tiny iResNet
     # ~0.65 s/step, tiny RAFT ~0.8 s/step.
     recipes:
-      sceneflow: {recipe: cpu-tiny, steps: 120, batch_size: 3, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 120}, raft: {steps: 30, amp: false}}}
+      sceneflow: {recipe: cpu-tiny, steps: 100, batch_size: 3, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 90}, raft: {steps: 30, amp: false}}}
       kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 30, batch_size: 3}
       middlebury: *tiny_ft
       eth3d: *tiny_ft

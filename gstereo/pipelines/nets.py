@@ -57,7 +57,7 @@ class NetworkPipeline(Pipeline):
         batch_size: pairs per forward in :meth:`predict_batch`.
         search_range: the run's disparity range (px) for a network whose range is free of its weights
             (``MAXDISP_STEP``, PSMNet): it becomes ``maxdisp``, rounded up to that step, unless
-            ``maxdisp`` is given; other networks keep their own range.
+            ``maxdisp`` is given (not None); other networks keep their own range.
         amp: bf16 autocast where bf16 is native (CUDA, CPUs with AMX / AVX512-BF16: see
             :func:`gstereo.precision.bf16_native`; float32 elsewhere); the guide runs in float32.
         **model_kwargs: overrides of the model's cfg (e.g. ``guide_mode="nearest"``, ``maxdisp=256``).
@@ -82,7 +82,7 @@ class NetworkPipeline(Pipeline):
         self.amp = bool(amp) and bf16_native(str(self.device))
         self.model = self._create(model_name, model_kwargs)
         step = getattr(self.model, "MAXDISP_STEP", None)
-        if search_range is not None and step and "maxdisp" not in model_kwargs:
+        if search_range is not None and step and model_kwargs.get("maxdisp") is None:
             want = -(-int(search_range) // step) * step
             if want != self.cfg["maxdisp"]:
                 self.model = self._create(model_name, dict(model_kwargs, maxdisp=want))

@@ -191,3 +191,24 @@ class TestIds:
 
 def m_rows(m, table, i):
     return m.tables[table].rows[i].runs
+
+
+def test_cpu_psmnet_trains_at_48_and_each_run_searches_its_range(tmp_path):
+    """The cpu profile trains PSMNet-tiny at maxdisp 48 (the synthetic range) and evaluates each run
+    at the run's max_disp: 48 on synthetic, 192 on the real KITTI frames."""
+    from gstereo.evaluate import RunConfig, build_pipeline
+
+    root = tmp_path / "real"
+    (root / "kitti2015").mkdir(parents=True)
+    cfg, name = with_profile(load_config(PACKAGED), "cpu")
+    m = expand(cfg, name, tmp_path / "results", str(root))
+    trains = [t for t in m.trains.values() if t.config["model"] == "psmnet-tiny"]
+    assert trains and all(t.config["model_kwargs"]["maxdisp"] == 48 for t in trains)
+    ranges = {}
+    for r in m.runs.values():
+        c = r.config
+        if c["model"] == "psmnet-tiny" and c["max_disp"] not in ranges.setdefault(c["dataset"], set()):
+            ranges[c["dataset"]].add(c["max_disp"])
+            pipe = build_pipeline(RunConfig(model=c["model"], model_kwargs=c["model_kwargs"], max_disp=c["max_disp"]))
+            assert pipe.cfg["maxdisp"] == c["max_disp"]
+    assert ranges["kitti15"] == {192} and ranges["synthetic"] == {48}

@@ -126,6 +126,7 @@ def test_search_range_sets_psmnet_maxdisp_only():
     assert create_pipeline("psmnet-tiny", search_range=100).cfg["maxdisp"] == 112
     assert create_pipeline("psmnet-tiny", search_range=48).cfg["maxdisp"] == 48
     assert create_pipeline("psmnet-tiny", search_range=100, maxdisp=64).cfg["maxdisp"] == 64
+    assert create_pipeline("psmnet-tiny", search_range=100, maxdisp=None).cfg["maxdisp"] == 112
     assert create_pipeline("iresnet-tiny", search_range=48).cfg["max_disp"] == 192
     a = create_pipeline("psmnet-tiny", search_range=48).model.state_dict()
     b = create_pipeline("psmnet-tiny").model.state_dict()
