@@ -243,8 +243,8 @@ class IResNet(StereoNet):
         # disparity (px at 1/4 resolution, x4 at full resolution) of the modulated channels 0..corr_disp
         self.register_buffer("corr_bins", disparity_channels(cfg["corr_disp"]), persistent=False)
         msra_init(self)
-        # NHWC weights make oneDNN run the whole net channels-last: on CPU, for the tiny preset, a
-        # training step 13% and a KITTI-size forward 30% faster; loading a checkpoint keeps the layout
+        # NHWC weights make oneDNN run the whole net channels-last (a KITTI-size CPU forward of the tiny
+        # preset: 0.73-0.75 of the time, benchmarks/bench_kernels.py); loading a checkpoint keeps the layout
         self.to(memory_format=torch.channels_last)
 
     def forward(self, left, right, hints=None, valid=None, k: float = 10.0, c: float = 1.0):
