@@ -14,6 +14,9 @@ ratio is of medians. gstereo runs with ``align_corners=False`` like the official
 Then, once each: gstereo with 5% hints (``guided``) and ``gstereo.guidance.guide`` alone on the
 real (B, 2F, D/4, H/4, W/4) volume, in place as at inference (goal: modulation <= 1% of a forward).
 ``--amp`` adds a gstereo bf16-autocast forward and its largest difference from fp32 (px).
+``--fp64`` adds a gstereo float64 forward, the reference that tells float32 rounding apart from a
+difference in the computation: each fp32 output's distance to it (max, 99.9th percentile, mean)
+says how far float32 alone takes this network, the official code included.
 
 Peak memory = the child's peak resident set (``getrusage`` maxrss) minus its resident set just
 before the forward, i.e. what the forward adds. Times: wall and process CPU seconds (CPU seconds
@@ -111,6 +114,10 @@ def _case(args: Dict[str, Any], what: str, results) -> None:
         elif what == "official":
             before, t0, c0 = _rss_mb(), time.perf_counter(), time.process_time()
             disp = pad.unpad(model(xl, xr).unsqueeze(1))
+        elif what == "fp64":
+            model.double()
+            before, t0, c0 = _rss_mb(), time.perf_counter(), time.process_time()
+            disp = model(left.double(), right.double())
         else:
             g, v = (hints, valid) if what == "guided" else (None, None)
             before, t0, c0 = _rss_mb(), time.perf_counter(), time.process_time()
@@ -119,7 +126,7 @@ def _case(args: Dict[str, Any], what: str, results) -> None:
                peak_mib=None if what == "guide-alone" else _peak_mb() - before)
     if disp is not None:
         out["disp"] = os.path.join(os.path.dirname(args["inputs"]), f"{what}.npy")
-        np.save(out["disp"], disp.float().numpy())
+        np.save(out["disp"], disp.numpy() if disp.dtype == torch.float64 else disp.float().numpy())
     results.put(out)
 
 
@@ -143,6 +150,12 @@ def _max_diff(a: Dict[str, Any], b: Dict[str, Any]) -> float:
     return float(np.abs(np.load(a["disp"]) - np.load(b["disp"])).max())
 
 
+def _error(a: Dict[str, Any], ref: Dict[str, Any]) -> Dict[str, float]:
+    """|a - ref| in px: max, 99.9th percentile, mean."""
+    e = np.abs(np.load(a["disp"]).astype(np.float64) - np.load(ref["disp"]))
+    return {"max": float(e.max()), "p99.9": float(np.percentile(e, 99.9)), "mean": float(e.mean())}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--official", default=None, help="checkout of JiaRenChang/PSMNet (omit: skip that side)")
@@ -152,6 +165,7 @@ def main() -> None:
     ap.add_argument("--model", default="psmnet")
     ap.add_argument("--density", type=float, default=0.05, help="hint density of the guided run")
     ap.add_argument("--amp", action="store_true", help="also time a bf16-autocast gstereo forward")
+    ap.add_argument("--fp64", action="store_true", help="also run gstereo in float64, the reference of both fp32 sides")
     ap.add_argument("--no-guide", action="store_true", help="skip the guided and guide-alone cases")
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--json", dest="json_out", default=None, help="also write the results to this JSON file")
@@ -181,7 +195,7 @@ def main() -> None:
         del model, inputs
 
         sides = ["gstereo"] + (["official"] if a.official else [])
-        extra = ([] if a.no_guide else ["guided", "guide-alone"]) + (["bf16"] if a.amp else [])
+        extra = ([] if a.no_guide else ["guided", "guide-alone"]) + (["bf16"] if a.amp else []) + (["fp64"] if a.fp64 else [])
         print(f"{a.model} {H}x{W} fp32, {a.threads} threads per side, {a.repeats} alternating repeats"
               f"{'; this CPU only emulates bf16 (slow)' if a.amp and not bf16_native() else ''}")
         print(f"{'case':<12} {'wall s':>8} {'cpu s':>8} {'peak +MiB':>10}")
@@ -223,6 +237,11 @@ def main() -> None:
             res["bf16_max_diff_px"] = _max_diff(g, bf)
             print(f"bf16 autocast / fp32: time {res['bf16_time_ratio_cpu']:.3f} (CPU s); outputs differ by at most "
                   f"{res['bf16_max_diff_px']:.3f} px")
+        if a.fp64:
+            ref = by["fp64"][0]
+            res["fp32_error_px"] = {side: _error(by[side][0], ref) for side in sides}
+            for side, e in res["fp32_error_px"].items():
+                print(f"{side} fp32 vs gstereo fp64: max {e['max']:.2e}, 99.9% {e['p99.9']:.2e}, mean {e['mean']:.2e} px")
     if a.json_out:
         tmp_out = a.json_out + ".tmp"
         with open(tmp_out, "w") as f:

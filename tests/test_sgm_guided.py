@@ -11,9 +11,11 @@ from gstereo.errors import GStereoError
 from gstereo.evaluate import RunConfig, run_split
 from gstereo.pipelines import create_pipeline
 from gstereo.sgm import (
-    PRESETS, SGMParams, agrees_with_hints, aggregate_wta, census_cost, fill_invalid, hints_to_right, lr_check,
-    modulate_cost, p2_maps, preset_params, right_view_disparity, sgm, sgm_from_cost, winner_takes_all,
+    PRESETS, SGMParams, agrees_with_hints, aggregate_wta, census_cost, census_transform, fill_invalid, hamming_cost,
+    hints_to_right, lr_check, modulate_cost, modulation_plan, p2_maps, preset_params, right_view_disparity, sgm,
+    sgm_from_cost, winner_takes_all,
 )
+from gstereo.sgm.modulate import right_view_plan
 from gstereo.sgm import wta
 from tests.test_sgm import _random_dot_pair
 
@@ -46,9 +48,45 @@ class TestHintsToRight:
         assert sorted(zip(*np.nonzero(mr))) == [(0, 4), (1, 2)]
         assert gr[1, 2] == 3.0 and gr[0, 4] == 3.0 and gr[~mr].max() == 0
 
+    def test_feature_right_view_plan_is_the_plan_of_the_moved_hints(self):
+        # what the right-view SGM is guided by: the moved hints on the mirrored grid, same weights
+        rng = np.random.default_rng(4)
+        g = rng.choice([0.5, 2.0, 3.0, 3.5, 7.25, 30.0], (9, 40)).astype(np.float32)
+        m = rng.random((9, 40)) < 0.4
+        gr, mr = hints_to_right(g, m)
+        want = modulation_plan(np.ascontiguousarray(gr[:, ::-1]), np.ascontiguousarray(mr[:, ::-1]), 10, 1)
+        got = right_view_plan(modulation_plan(g, m, 10, 1))
+        np.testing.assert_array_equal(got.index >= 0, want.index >= 0)
+        np.testing.assert_array_equal(got.ys, want.ys)
+        np.testing.assert_array_equal(got.xs, want.xs)
+        i, j = got.index[got.ys, got.xs], want.index[want.ys, want.xs]
+        np.testing.assert_array_equal(got.g[i], want.g[j])
+        np.testing.assert_array_equal(got.win[i], want.win[j])
+        np.testing.assert_array_equal(got.base[i], want.base[j])
+
     def test_exception(self):
         with pytest.raises(GStereoError):
             hints_to_right(np.zeros((3, 4), np.float32), np.zeros((3, 5), bool))
+
+
+class TestFusedModulation:
+    @pytest.mark.parametrize("k, c", [(10.0, 1.0), (3.0, 0.4), (4000.0, 2.5)])  # 4000: saturates uint16
+    def test_feature_cost_kernel_equals_modulate_cost(self, k, c):
+        rng = np.random.default_rng(5)
+        left, right = (rng.integers(0, 256, (13, 47), dtype=np.uint8) for _ in range(2))
+        cl, cr = census_transform(left, (5, 5)), census_transform(right, (5, 5))
+        g = rng.uniform(0, 20, (13, 47)).astype(np.float32)
+        m = rng.random((13, 47)) < 0.3
+        m[0, 0] = m[12, 46] = True  # first pixel (x - d < 0 for d > 0) and last
+        want = modulate_cost(hamming_cost(cl, cr, 16), g, m, k, c)
+        got = hamming_cost(cl, cr, 16, modulation=modulation_plan(g, m, k, c))
+        np.testing.assert_array_equal(got, want)
+        assert k < 1000 or got.max() == 65535
+
+    def test_exception(self):
+        c = census_transform(np.zeros((6, 9), np.uint8), (3, 3))
+        with pytest.raises(GStereoError, match="modulation"):
+            hamming_cost(c, c, 4, modulation=modulation_plan(np.zeros((6, 8), np.float32), np.ones((6, 8), bool)))
 
 
 class TestAgreesWithHints:
@@ -70,10 +108,28 @@ class TestAgreesWithHints:
         g[0, 4], m[0, 4] = 9.0, True
         # x=1 is nearest to the hint 5 (which it contradicts); x=2 is as near to both (the first
         # hint in raster order counts); x=3.. nearest to the hint 9
-        assert agrees_with_hints(disp, g, m, 3).tolist() == [[False, False, False, True, True, True]]
+        for method in ("spread", "search"):
+            assert agrees_with_hints(disp, g, m, 3, method=method).tolist() == [[False, False, False, True, True, True]]
+
+    @pytest.mark.parametrize("radius", [0, 1, 3, 6])
+    def test_feature_search_equals_spread(self, radius):
+        # the two ways to find each pixel's nearest hint (ties: the first in raster order)
+        rng = np.random.default_rng(radius)
+        for density in (0.02, 0.3, 1.0):
+            g = rng.integers(0, 4, (23, 31)).astype(np.float32)
+            m = rng.random((23, 31)) < density
+            disp = (g + rng.integers(-1, 2, (23, 31))).astype(np.float32)
+            disp[rng.random((23, 31)) < 0.1] = np.nan
+            where = rng.random((23, 31)) < 0.2
+            spread = agrees_with_hints(disp, g, m, radius, 0.5, method="spread")
+            np.testing.assert_array_equal(agrees_with_hints(disp, g, m, radius, 0.5, method="search"), spread)
+            for method in (None, "spread", "search"):
+                np.testing.assert_array_equal(agrees_with_hints(disp, g, m, radius, 0.5, where, method), spread & where)
 
     def test_exception(self):
         z = np.zeros((3, 4), np.float32)
+        with pytest.raises(GStereoError, match="method"):
+            agrees_with_hints(z, z, np.zeros((3, 4), bool), 1, method="nearest")
         with pytest.raises(GStereoError):
             agrees_with_hints(z, z, np.zeros((3, 4), bool), -1)
         with pytest.raises(GStereoError):

@@ -378,40 +378,47 @@ def concat_conv3d(left: torch.Tensor, right: torch.Tensor, weight: torch.Tensor,
 
 
 def guided_correction(out: torch.Tensor, left: torch.Tensor, right: torch.Tensor, weight: torch.Tensor,
-                      gain: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
+                      cells: Tuple[torch.Tensor, torch.Tensor, torch.Tensor], gain: torch.Tensor) -> torch.Tensor:
     """Turn ``out`` = ``conv3d(V, weight, padding=1)`` of the concatenation volume V into the
     convolution of the guided volume ``V * w``: adds ``conv3d(V * (w - 1))``, which only the
-    volume columns of the hinted cells feed (a matrix product over those columns, scattered to
+    volume columns of the hinted cells feed (one matrix product over those columns, added to
     their 3x3 neighbours).
 
     Args:
-        out: (B, O, D, H, W), updated in place and returned; left, right: (B, C, H, W) features;
-        weight: (O, 2C, 3, 3, 3); gain: (B, D, H, W) the modulation weight w; cells: (B, H, W)
-            bool, True where w differs from 1.
+        out: (B, O, D, H, W) contiguous, updated in place and returned; left, right: (B, C, H, W)
+        features; weight: (O, 2C, 3, 3, 3); cells: (bi, yi, xi), each (N,) long, the cells where w
+        differs from 1; gain: (N, D) their modulation weight w.
     """
     B, O, D, H, W = out.shape
     C = left.shape[1]
-    bi, yi, xi = cells.nonzero(as_tuple=True)
+    bi, yi, xi = cells
     if bi.numel() == 0:
         return out
     d = torch.arange(D, device=out.device)
     src = xi.view(-1, 1) - d.view(1, -1)  # N x D: right-view column x - d
-    inside = (src >= 0).to(left.dtype)
-    u = (gain[bi, :, yi, xi] - 1).to(left.dtype) * inside  # N x D
+    u = (gain - 1).to(left.dtype) * (src >= 0).to(left.dtype)  # N x D
     zl = left[bi, :, yi, xi].unsqueeze(2) * u.unsqueeze(1)  # N x C x D
     zr = right[bi.view(-1, 1), :, yi.view(-1, 1), src.clamp(min=0)].permute(0, 2, 1) * u.unsqueeze(1)
     z = F.pad(torch.cat((zl, zr), 1), (1, 1)).unfold(2, 3, 1)  # N x 2C x D x 3(a)
-    z = z.permute(0, 1, 3, 2).reshape(-1, 6 * C, D)  # N x (c, a) x D
+    z = z.permute(1, 3, 0, 2).reshape(6 * C, -1)  # (c, a) x (N, D)
     taps = weight.permute(3, 4, 0, 1, 2).reshape(9 * O, 6 * C)  # (b, e, o) x (c, a)
-    contrib = torch.matmul(taps.to(z.dtype), z).view(-1, 3, 3, O, D)  # N x b x e x O x D
-    # tap (b, e) of cell (y, x) lands on (y - b + 1, x - e + 1): one scatter into a zero-padded
-    # B x (H + 2) x (W + 2) x O x D buffer, whose border takes the taps that leave the map
+    contrib = torch.mm(taps.to(z.dtype), z).view(3, 3, O, -1, D)  # b x e x O x N x D
+    # tap (b, e) of cell (y, x) lands on (y - b + 1, x - e + 1); a tap off the map adds 0 at a
+    # clamped position, so one index_add per batch image needs no mask of the columns
     tap = torch.arange(3, device=out.device)
-    yo = (yi.view(-1, 1, 1) + 2 - tap.view(1, 3, 1)).expand(-1, 3, 3)
-    xo = (xi.view(-1, 1, 1) + 2 - tap.view(1, 1, 3)).expand(-1, 3, 3)
-    delta = out.new_zeros(B, H + 2, W + 2, O, D)
-    delta.index_put_((bi.view(-1, 1, 1).expand(-1, 3, 3), yo, xo), contrib.to(out.dtype), accumulate=True)
-    return out.add_(delta[:, 1:-1, 1:-1].permute(0, 3, 4, 1, 2))
+    yo = yi.view(1, 1, -1) + 1 - tap.view(3, 1, 1)
+    xo = xi.view(1, 1, -1) + 1 - tap.view(1, 3, 1)
+    on = (yo >= 0) & (yo < H) & (xo >= 0) & (xo < W)  # 3 x 3 x N
+    vals = out.new_empty(O, D, 3, 3, yi.numel())  # (O, D) x (b, e, N): the mask and the transpose in one pass
+    torch.mul(contrib.permute(2, 4, 0, 1, 3), on.view(1, 1, 3, 3, -1), out=vals)
+    vals = vals.view(O * D, -1)
+    pos = (yo.clamp(0, H - 1) * W + xo.clamp(0, W - 1)).reshape(-1)  # (b, e, N), as vals' columns
+    bo = bi.view(1, 1, -1).expand(3, 3, -1).reshape(-1)
+    flat = out.view(B, O * D, H * W)
+    for b in range(B):
+        sel = (bo == b).nonzero()[:, 0] if B > 1 else None
+        flat[b].index_add_(1, pos if sel is None else pos[sel], vals if sel is None else vals[:, sel])
+    return out
 
 
 class PSMNet(StereoNet):
@@ -496,14 +503,12 @@ class PSMNet(StereoNet):
         k: float,
         c: float,
     ) -> List[torch.Tensor]:
-        gain = self._sparse_gain(hints, valid, left.shape, k, c) if not torch.is_grad_enabled() else None
-        if gain is not None:  # inference: the first 3D convolution without the 4D volume
+        sparse = self._hinted_cells(hints, valid, left.shape, k, c) if not torch.is_grad_enabled() else None
+        if sparse is not None:  # inference: the first 3D convolution without the 4D volume
             first = self.dres0[0]
             fl, fr = self.features(left, right)
             cost0 = concat_conv3d(fl, fr, first[0].weight, self.maxdisp // 4)
-            cells = (gain != 1).any(1)
-            if bool(cells.any()):
-                cost0 = guided_correction(cost0, fl, fr, first[0].weight, gain, cells)
+            cost0 = guided_correction(cost0, fl, fr, first[0].weight, *sparse)
             cost0 = self.dres0[1:](first[1](cost0))
         else:
             cost0 = self.dres0(self.cost_volume(left, right, hints, valid, k, c))
@@ -523,17 +528,25 @@ class PSMNet(StereoNet):
             costs = costs[-1:]
         return [self._regress(ci, left.shape[-2:]) for ci in costs]
 
-    def _sparse_gain(self, hints, valid, shape, k: float, c: float) -> Optional[torch.Tensor]:
-        """The (B, D/4, H/4, W/4) modulation weight (all ones unguided) when at most a quarter of
-        the 1/4-resolution cells hold a hint (the sparse correction is then cheaper than convolving
-        the guided volume), else None."""
+    def _hinted_cells(self, hints, valid, shape, k: float, c: float):
+        """The 1/4-resolution cells that hold a hint and their modulation weights, ``((bi, yi, xi),
+        (N, D/4) w)`` (none unguided), when at most a quarter of the cells do (the sparse
+        correction is then cheaper than convolving the guided volume), else None. The weights are
+        those :func:`gstereo.guidance.guide` gives the volume, computed at the N cells only."""
         B, _, H, W = shape
-        gain = torch.ones(B, self.maxdisp // 4, H // 4, W // 4, device=self.dres0[0][0].weight.device)
-        if hints is None or valid is None or not bool(valid.any()):
-            return gain
-        gain = guidance.guide(gain, hints, valid, stride=4, k=k, c=c, kind="similarity",
-                              mode=self.cfg["guide_mode"], inplace=True)
-        return gain if float((gain != 1).any(1).float().mean()) <= 0.25 else None
+        D = self.maxdisp // 4
+        device = self.dres0[0][0].weight.device
+        if hints is None or valid is None:
+            none = torch.zeros(0, dtype=torch.long, device=device)
+            return (none, none, none), torch.ones(0, D, device=device)
+        g, v = guidance.resample_hints(hints, valid, 4, self.cfg["guide_mode"])
+        g, v = g[..., : H // 4, : W // 4], v[..., : H // 4, : W // 4]
+        bi, _, yi, xi = (v > 0).nonzero(as_tuple=True)
+        if bi.numel() > v.numel() / 4:
+            return None
+        w = guidance.modulation_weight(g[bi, :, yi, xi].view(1, 1, -1, 1).float(), v[bi, :, yi, xi].view(1, 1, -1, 1),
+                                       torch.arange(D, device=device, dtype=torch.float32), k, c / 4, "similarity")
+        return (bi, yi, xi), w[0, :, :, 0].t()
 
     def _regress(self, cost: torch.Tensor, size) -> torch.Tensor:
         """(B, 1, D/4, H/4, W/4) scores -> (B, 1, H, W) disparity in full-resolution px."""

@@ -36,7 +36,7 @@ from ..hints import check_hints
 from .aggregate import _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, p2_maps
 from .census import census_transform
 from .cost import hamming_cost
-from .modulate import hints_to_right, modulate_cost
+from .modulate import Modulation, hints_to_right, modulate_cost, modulation_plan, right_view_plan
 from .refine import agrees_with_hints, fill_invalid, lr_check
 from .wta import FITS, winner_takes_all
 
@@ -224,7 +224,7 @@ def sgm_from_cost(
     if params.lr_check:
         ok = lr_check(left, shared if right is None else right, params.lr_tol)
         if params.protect_hints and hint_mask is not None:
-            ok |= agrees_with_hints(left, hints, hint_mask, params.protect_radius, params.lr_tol)
+            ok |= agrees_with_hints(left, hints, hint_mask, params.protect_radius, params.lr_tol, where=~ok)
     if not ok.all():
         left = fill_invalid(left, ok) if params.fill else np.where(ok, left, np.float32(np.nan))
         if params.fill:
@@ -239,16 +239,16 @@ def sgm_from_cost(
 
 def census_cost(
     left: np.ndarray, right: np.ndarray, max_disp: int, window: Tuple[int, int] = (5, 5),
-    out: Optional[np.ndarray] = None,
+    out: Optional[np.ndarray] = None, modulation: Optional[Modulation] = None,
 ) -> Tuple[np.ndarray, np.ndarray]:
     """Gray left image and (H, W, max_disp) uint16 census Hamming cost of a stereo pair
-    (written into ``out`` when given)."""
+    (written into ``out`` when given; guided by ``modulation`` when given, as it is written)."""
     gl, gr = to_gray(left), to_gray(right)
     if gl.shape != gr.shape:
         raise GStereoError(f"left {left.shape} and right {right.shape} images differ in size")
     if not 2 <= int(max_disp) <= gl.shape[1]:
         raise GStereoError(f"max_disp must be in [2, image width {gl.shape[1]}], got {max_disp}")
-    return gl, hamming_cost(census_transform(gl, window), census_transform(gr, window), int(max_disp), out)
+    return gl, hamming_cost(census_transform(gl, window), census_transform(gr, window), int(max_disp), out, modulation)
 
 
 def _flip(a: np.ndarray) -> np.ndarray:
@@ -268,15 +268,21 @@ def right_view_disparity(
     ``penalty_image``: the right image the adaptive P2 reads (default ``right``).
     Returns: (H, W) float32 px on the right image's grid (before any median), NaN where not unique.
     """
-    params = params or SGMParams()
-    gray, cost = census_cost(_flip(right), _flip(left), max_disp, params.census, out)
+    guided = hints is not None and hint_mask is not None and bool(hint_mask.any())
+    plan = modulation_plan(hints, hint_mask, k, c) if guided else None
+    return _right_view(left, right, max_disp, plan, params or SGMParams(), out, penalty_image)
+
+
+def _right_view(left, right, max_disp: int, plan: Optional[Modulation], params: SGMParams,
+                out: Optional[np.ndarray], penalty_image: Optional[np.ndarray]) -> np.ndarray:
+    """:func:`right_view_disparity` from the left view's :class:`Modulation` plan (or None)."""
+    bound = params.census[0] * params.census[1] - 1
+    if plan is not None:
+        plan = right_view_plan(plan)
+        bound *= max(1.0, float(plan.k))
+    gray, cost = census_cost(_flip(right), _flip(left), max_disp, params.census, out, plan)
     if penalty_image is not None:
         gray = _flip(to_gray(penalty_image))
-    bound = params.census[0] * params.census[1] - 1
-    if hints is not None and hint_mask is not None and hint_mask.any():
-        g, m = hints_to_right(hints, hint_mask)
-        cost = modulate_cost(cost, _flip(g), _flip(m), k, c, inplace=True)
-        bound *= max(1.0, float(k))
     return _flip(_disparities(cost, params, gray, np.ceil(bound))[0])
 
 
@@ -316,28 +322,27 @@ def sgm(
         check_hints(hints, hint_mask, (H, W))
         hint_mask = hint_mask.astype(bool)
     g, m = (hints, hint_mask) if guided else (None, None)
+    plan = modulation_plan(hints, hint_mask, k, c) if guided else None  # the weights of both views
+    tp = time.perf_counter()
     disp_r = None
     if params.lr_check and params.right_view == "own":  # first: it reuses the cost buffer
-        disp_r = right_view_disparity(left, right, max_disp, g, m, k, c, params, buf,
-                                      penalty_images[1] if penalty_images is not None else None)
+        disp_r = _right_view(left, right, max_disp, plan, params, buf,
+                             penalty_images[1] if penalty_images is not None else None)
     t1 = time.perf_counter()
-    gray, cost = census_cost(left, right, max_disp, params.census, buf)
+    gray, cost = census_cost(left, right, max_disp, params.census, buf, plan)  # modulated as written
     if penalty_images is not None:
         gray = to_gray(penalty_images[0])
     t2 = time.perf_counter()
-    if guided:
-        cost = modulate_cost(cost, hints, hint_mask, k, c, inplace=True)
-    t3 = time.perf_counter()
     bits = params.census[0] * params.census[1] - 1  # Hamming costs are <= bits, times <= k if guided
     bound = bits * max(1.0, float(k)) if guided else bits
     out = sgm_from_cost(cost, params, gray, timings, np.ceil(bound), disp_r, g, m)
     if timings is not None:
-        timings.update(right_view=t1 - t0, census_cost=t2 - t1, modulate=t3 - t2)
+        timings.update(modulate=tp - t0, right_view=t1 - tp, census_cost=t2 - t1)
     return out
 
 
 __all__ = [
     "SGMParams", "PRESETS", "RIGHT_VIEWS", "preset_params", "sgm", "right_view_disparity", "hints_to_right",
-    "sgm_from_cost", "modulate_cost", "census_transform", "hamming_cost", "census_cost", "aggregate", "aggregate_halves", "aggregate_numpy", "aggregate_wta", "p2_maps", "winner_takes_all", "lr_check",
+    "sgm_from_cost", "modulate_cost", "modulation_plan", "Modulation", "census_transform", "hamming_cost", "census_cost", "aggregate", "aggregate_halves", "aggregate_numpy", "aggregate_wta", "p2_maps", "winner_takes_all", "lr_check",
     "fill_invalid", "agrees_with_hints", "to_gray", "clear_workspace",
 ]

@@ -8,6 +8,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..errors import GStereoError
+from .modulate import Modulation, apply_row
 
 _M1 = np.uint64(0x5555555555555555)
 _M2 = np.uint64(0x3333333333333333)
@@ -26,8 +27,10 @@ def popcount64(v: np.uint64) -> np.uint64:
 
 
 @njit(cache=True, parallel=True)
-def _hamming(cl, cr, D, out):
+def _hamming(cl, cr, D, out, index, base, win, k):
     H, W = cl.shape
+    guided = index.shape[0] > 0
+    imax = np.float32(65535.0)
     for y in prange(H):
         # rev[W - 1 - x + d] = R[y, x - d]: contiguous in d, so the popcounts vectorise;
         # unsigned indices skip numba's negative-index wraparound (which forces gathers)
@@ -43,11 +46,15 @@ def _hamming(cl, cr, D, out):
             edge = out[y, x, n - 1]
             for d in range(n, D):
                 out[y, x, d] = edge
+            if guided and index[y, x] >= 0:  # the row is still in L1
+                i = index[y, x]
+                apply_row(out[y, x], base[i], win[i], k, imax, True)
     return out
 
 
 def hamming_cost(
-    census_left: np.ndarray, census_right: np.ndarray, max_disp: int, out: Optional[np.ndarray] = None
+    census_left: np.ndarray, census_right: np.ndarray, max_disp: int, out: Optional[np.ndarray] = None,
+    modulation: Optional[Modulation] = None,
 ) -> np.ndarray:
     """Census Hamming cost volume.
 
@@ -56,6 +63,8 @@ def hamming_cost(
         max_disp: number of disparities D (candidates 0..D-1 px).
         out: optional (H, W, D) uint16 C-contiguous array to write into (reused buffers skip
             the page faults of a fresh 100 MB volume).
+        modulation: hint weights (:func:`gstereo.sgm.modulate.modulation_plan`) applied to each
+            hinted row as it is written: the result equals ``modulate_cost`` of the plain cost.
 
     Returns:
         (H, W, D) uint16 cost ``C[y, x, d] = popcount(L[y, x] ^ R[y, x - d])``. Where ``x - d < 0``
@@ -73,4 +82,12 @@ def hamming_cost(
         out = np.empty(shape, np.uint16)
     elif out.shape != shape or out.dtype != np.uint16 or not out.flags.c_contiguous:
         raise GStereoError(f"out must be a C-contiguous {shape} uint16 array, got {out.shape} {out.dtype}")
-    return _hamming(census_left, census_right, int(max_disp), out)
+    if modulation is None:
+        return _hamming(census_left, census_right, int(max_disp), out, _NO_INDEX, _NO_BASE, _NO_WIN, np.float32(1))
+    if modulation.index.shape != census_left.shape:
+        raise GStereoError(f"modulation for {modulation.index.shape} does not match the census codes {census_left.shape}")
+    m = modulation
+    return _hamming(census_left, census_right, int(max_disp), out, m.index, m.base, m.win, m.k)
+
+
+_NO_INDEX, _NO_BASE, _NO_WIN = np.empty((0, 0), np.int32), np.empty(0, np.int64), np.empty((0, 1), np.float32)

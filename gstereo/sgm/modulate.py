@@ -2,13 +2,17 @@
 
 The Gaussian lives in :func:`gstereo.guidance.modulation_weight`; this module asks it for the
 weights of the bins within :data:`WINDOW` c of each hint only (beyond, the weight is exactly k in
-float32: 1 - exp(-18) rounds to 1) and multiplies the N hinted cost rows in place, so unhinted
-pixels are never touched (modulating the dense volume costs 50x more, every bin of the hinted
-rows through torch 3x more). :func:`hints_to_right` moves hints to the right view, to guide its
-SGM the same way.
+float32: 1 - exp(-18) rounds to 1) as a :class:`Modulation` plan, and multiplies the N hinted
+cost rows by them, so unhinted pixels are never touched (modulating the dense volume costs 50x
+more, every bin of the hinted rows through torch 3x more): in place (:func:`modulate_cost`), or
+as the census cost kernel writes each row (``hamming_cost(modulation=)``, no second pass over
+the hinted rows). :func:`hints_to_right` moves hints to the right view, to guide its SGM the
+same way.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -16,6 +20,62 @@ from numba import njit
 
 from .. import guidance
 from ..errors import GStereoError
+from ..hints import hint_pixels
+
+WINDOW = 7.0  # c: beyond 5.9 c the dissimilarity weight rounds to k in float32
+
+
+class Modulation(NamedTuple):
+    """The weights of N hints, ready for a cost kernel (:func:`modulation_plan`).
+
+    index: (H, W) int32, the number i of the hint each pixel takes (-1: none); ys, xs: int64, the
+    pixels with a hint, in raster order; per hint i: g (N,) float32 its disparity (px), base (N,)
+    int64 the first bin of its window, win (N, n) float32 the weights of bins base .. base + n - 1;
+    k: float32 the weight of every other bin.
+    """
+
+    index: np.ndarray
+    ys: np.ndarray
+    xs: np.ndarray
+    g: np.ndarray
+    base: np.ndarray
+    win: np.ndarray
+    k: np.float32
+
+
+def modulation_plan(hints: np.ndarray, hint_mask: np.ndarray, k: float = 10.0, c: float = 1.0) -> Modulation:
+    """The dissimilarity weights (Eq. 4) of the hinted pixels, from
+    :func:`gstereo.guidance.modulation_weight` on the bins within :data:`WINDOW` c of each hint.
+
+    Args: hints (H, W) px; hint_mask (H, W) bool; k gain (unitless); c Gaussian width (px).
+    """
+    if hints.shape != hint_mask.shape or hints.ndim != 2:
+        raise GStereoError(f"hints {hints.shape} and mask {hint_mask.shape} must be equal (H, W) maps")
+    ys, xs = hint_pixels(hint_mask)
+    index = np.full(hints.shape, -1, np.int32)
+    index[ys, xs] = np.arange(ys.size, dtype=np.int32)
+    g = hints[ys, xs].astype(np.float32)
+    # bins base + j, j < n, of each hint: |d - g| <= WINDOW c; the rest get weight k (exactly, float32)
+    reach = int(np.ceil(WINDOW * c))
+    base = np.maximum(np.floor(g).astype(np.int64) - reach, 0)
+    frac = torch.from_numpy(g - base.astype(np.float32)).view(-1, 1, 1, 1)  # exact: 0 <= base <= g
+    threads = torch.get_num_threads()  # a few kB of work: the thread pool would cost more
+    torch.set_num_threads(1)
+    try:
+        w = guidance.modulation_weight(frac, torch.ones_like(frac), torch.arange(2 * reach + 2, dtype=torch.float32),
+                                       k=k, c=c, kind="dissimilarity")  # N x n x 1 x 1, bin j: d - g = j - frac
+    finally:
+        torch.set_num_threads(threads)
+    return Modulation(index, ys, xs, g, base, w.view(ys.size, 2 * reach + 2).numpy(), np.float32(k))
+
+
+def right_view_plan(plan: Modulation) -> Modulation:
+    """``plan``'s hints seen from the right view (:func:`hints_to_right`), on the mirrored right
+    image's grid, where the right-view SGM runs as left SGM on the mirrored, swapped pair. The
+    weights are the left hints' own (they depend on g only)."""
+    index = _to_right(plan.ys, plan.xs, plan.g, plan.index.shape[1], np.full_like(plan.index, -1), True)
+    ys, xs = hint_pixels(index >= 0)
+    return plan._replace(index=index, ys=ys, xs=xs)
 
 
 def modulate_cost(
@@ -33,52 +93,40 @@ def modulate_cost(
     Returns:
         A new (with ``inplace``, the same) (H, W, D) volume of the cost's dtype; integer costs
         are rounded and saturate at the dtype's maximum (keep ``k * max C`` in range: census
-        Hamming costs in uint16 do).
+        Hamming costs in uint16 do). :func:`gstereo.sgm.cost.hamming_cost` applies the same
+        weights as it writes the volume (``modulation=``).
     """
     if cost.ndim != 3 or not cost.flags.c_contiguous:
         raise GStereoError(f"cost must be a C-contiguous (H, W, D) array, got {cost.shape}")
     if hints.shape != cost.shape[:2] or hint_mask.shape != cost.shape[:2]:
         raise GStereoError(f"hints {hints.shape} / mask {hint_mask.shape} do not match the cost {cost.shape}")
     out = cost if inplace else cost.copy()
-    ys, xs = np.nonzero(hint_mask)
-    if ys.size == 0:
-        return out
-    g = hints[ys, xs].astype(np.float32)
-    # bins base + j, j < n, of each hint: |d - g| <= WINDOW c; the rest get weight k (exactly, float32)
-    reach = int(np.ceil(WINDOW * c))
-    base = np.maximum(np.floor(g).astype(np.int64) - reach, 0)
-    frac = torch.from_numpy(g - base.astype(np.float32)).view(1, 1, 1, -1)  # exact: 0 <= base <= g
-    threads = torch.get_num_threads()  # a few kB of work: the thread pool would cost more
-    torch.set_num_threads(1)
-    try:
-        w = guidance.modulation_weight(frac, torch.ones_like(frac), torch.arange(2 * reach + 2, dtype=torch.float32),
-                                       k=k, c=c, kind="dissimilarity")  # 1 x n x 1 x N, bin j: d - g = j - frac
-    finally:
-        torch.set_num_threads(threads)
-    imax = np.float32(np.iinfo(cost.dtype).max if np.issubdtype(cost.dtype, np.integer) else np.inf)
-    _apply(out, ys, xs, base, np.ascontiguousarray(w[0, :, 0].t().numpy()), np.float32(k), imax,
-           np.issubdtype(cost.dtype, np.integer))
+    plan = modulation_plan(hints, hint_mask, k, c)
+    integer = bool(np.issubdtype(cost.dtype, np.integer))
+    imax = np.float32(np.iinfo(cost.dtype).max if integer else np.inf)
+    _apply(out, plan.index, plan.ys, plan.xs, plan.base, plan.win, plan.k, imax, integer)
     return out
 
 
-WINDOW = 7.0  # c: beyond 5.9 c the dissimilarity weight rounds to k in float32
-
-
 @njit(cache=True)
-def _apply(cost, ys, xs, base, win, k, imax, integer):
-    """cost[y, x, d] *= weight (float32; rounded and saturated for integer costs), the weight of
-    bin d being win[i, d - base[i]] inside the window, k outside."""
-    D = cost.shape[2]
-    n = win.shape[1]
-    for i in range(ys.shape[0]):
-        row = cost[ys[i], xs[i]]
-        lo, hi = min(base[i], D), min(base[i] + n, D)
-        for d in range(lo):
-            row[d] = _scaled(row[d], k, imax, integer)
-        for d in range(lo, hi):
-            row[d] = _scaled(row[d], win[i, d - lo], imax, integer)
-        for d in range(hi, D):
-            row[d] = _scaled(row[d], k, imax, integer)
+def _apply(cost, index, ys, xs, base, win, k, imax, integer):
+    for j in range(ys.shape[0]):
+        i = index[ys[j], xs[j]]
+        apply_row(cost[ys[j], xs[j]], base[i], win[i], k, imax, integer)
+
+
+@njit(cache=True, inline="always")
+def apply_row(row, base, win, k, imax, integer):
+    """row[d] *= weight (float32; rounded and saturated for integer costs), the weight of bin d
+    being win[d - base] inside the window, k outside."""
+    D = row.shape[0]
+    lo, hi = min(base, D), min(base + win.shape[0], D)
+    for d in range(lo):
+        row[d] = _scaled(row[d], k, imax, integer)
+    for d in range(lo, hi):
+        row[d] = _scaled(row[d], win[d - lo], imax, integer)
+    for d in range(hi, D):
+        row[d] = _scaled(row[d], k, imax, integer)
 
 
 @njit(cache=True, inline="always")
@@ -99,20 +147,22 @@ def hints_to_right(hints: np.ndarray, hint_mask: np.ndarray):
     """
     if hints.shape != hint_mask.shape or hints.ndim != 2:
         raise GStereoError(f"hints {hints.shape} and mask {hint_mask.shape} must be equal (H, W) maps")
-    return _to_right(hints.astype(np.float32, copy=False), hint_mask.astype(np.bool_, copy=False))
+    ys, xs = hint_pixels(hint_mask)
+    g = hints[ys, xs].astype(np.float32)
+    index = _to_right(ys, xs, g, hints.shape[1], np.full(hints.shape, -1, np.int32), False)
+    seen = index >= 0
+    return np.where(seen, g[index] if g.size else np.float32(0), np.float32(0)), seen
 
 
 @njit(cache=True)
-def _to_right(hints, mask):
-    H, W = hints.shape
-    out = np.zeros((H, W), np.float32)
-    seen = np.zeros((H, W), np.bool_)
-    for y in range(H):
-        for x in range(W):
-            if mask[y, x]:
-                g = hints[y, x]
-                xr = int(np.rint(np.float64(x) - np.float64(g)))
-                if xr >= 0 and (not seen[y, xr] or g > out[y, xr]):  # the largest disparity wins
-                    out[y, xr] = g
-                    seen[y, xr] = True
-    return out, seen
+def _to_right(ys, xs, g, W, out, mirror):
+    """out[y, xr] = i of the hint (ys[i], xs[i]) with disparity g[i] that lands on right pixel
+    xr = round(x - g) (column W - 1 - xr when ``mirror``), the largest disparity where several do."""
+    for i in range(ys.shape[0]):
+        xr = int(np.rint(np.float64(xs[i]) - np.float64(g[i])))
+        if 0 <= xr < W:
+            col = W - 1 - xr if mirror else xr
+            j = out[ys[i], col]
+            if j < 0 or g[i] > g[j]:  # the largest disparity wins; ties: the first in raster order
+                out[ys[i], col] = i
+    return out

@@ -280,13 +280,15 @@ def test_guided_correction_gives_the_convolution_of_the_guided_volume():
     m = create_model("psmnet-tiny", maxdisp=64).eval()
     left, right, hints, _ = _pair(B=2, H=32, W=48)
     valid = (torch.rand(hints.shape, generator=torch.Generator().manual_seed(5)) < 0.03).float()
-    gain = m._sparse_gain(hints, valid, left.shape, 10.0, 1.0)  # nearest: few 1/4 cells hold a hint
-    cells = (gain != 1).any(1)
-    assert gain is not None and 0 < cells.sum() < cells.numel() / 4
+    cells, weights = m._hinted_cells(hints, valid, left.shape, 10.0, 1.0)  # nearest: few 1/4 cells hold a hint
+    gain = guidance.guide(torch.ones(2, 16, 8, 12), hints, valid, stride=4, k=10.0, c=1.0, mode="nearest")
+    hinted = torch.zeros(2, 8, 12, dtype=torch.bool)
+    hinted[cells] = True
+    assert 0 < hinted.sum() < hinted.numel() / 4
+    assert torch.equal(weights, gain[cells[0], :, cells[1], cells[2]]) and bool((gain[~hinted.unsqueeze(1).expand_as(gain)] == 1).all())
     g = torch.Generator().manual_seed(6)
     fl, fr = (torch.randn(2, 8, 8, 12, generator=g, dtype=torch.float64) for _ in range(2))
     w = torch.randn(4, 16, 3, 3, 3, generator=g, dtype=torch.float64)
-    gain = gain.double()
-    ref = torch.nn.functional.conv3d(concat_volume(fl, fr, 16) * gain.unsqueeze(1), w, padding=1)
-    out = guided_correction(concat_conv3d(fl, fr, w, 16), fl, fr, w, gain, cells)
+    ref = torch.nn.functional.conv3d(concat_volume(fl, fr, 16) * gain.double().unsqueeze(1), w, padding=1)
+    out = guided_correction(concat_conv3d(fl, fr, w, 16), fl, fr, w, cells, gain[cells[0], :, cells[1], cells[2]].double())
     assert torch.allclose(out, ref, rtol=0, atol=1e-10)
