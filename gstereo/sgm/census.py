@@ -5,32 +5,34 @@ from __future__ import annotations
 from typing import Tuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..errors import GStereoError
 
 
-# serial: a few ms of work, less than waking threads on a busy CPU
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _census(gray: np.ndarray, wh: int, ww: int) -> np.ndarray:
     H, W = gray.shape
     ry, rx = wh // 2, ww // 2
-    out = np.zeros((H, W), np.uint64)
+    out = np.empty((H, W), np.uint64)
     one = np.uint64(1)
-    for y in range(H):
-        for x in range(W):
-            c = gray[y, x]
-            code = np.uint64(0)
-            for dy in range(-ry, ry + 1):
-                yy = min(max(y + dy, 0), H - 1)  # replicate the border
-                for dx in range(-rx, rx + 1):
-                    if dy == 0 and dx == 0:
-                        continue
-                    xx = min(max(x + dx, 0), W - 1)
-                    code = code << one
-                    if gray[yy, xx] < c:
-                        code = code | one
-            out[y, x] = code
+    for y in prange(H):
+        code = np.zeros(W, np.uint64)
+        centre = gray[y]
+        pad = np.empty(W + 2 * rx, gray.dtype)  # one window row, the border replicated
+        for dy in range(-ry, ry + 1):
+            src = gray[min(max(y + dy, 0), H - 1)]
+            for x in range(W + 2 * rx):
+                pad[x] = src[min(max(x - rx, 0), W - 1)]
+            for dx in range(-rx, rx + 1):
+                if dy == 0 and dx == 0:
+                    continue
+                # one neighbour for the whole row: contiguous, and unsigned indices (no negative
+                # wraparound), so it vectorises
+                nb = pad[np.uint64(dx + rx):]
+                for x in range(np.uint64(W)):
+                    code[x] = (code[x] << one) | np.uint64(nb[x] < centre[x])
+        out[y] = code
     return out
 
 
