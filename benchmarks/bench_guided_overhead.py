@@ -1,7 +1,7 @@
 """What the guide costs: guided vs unguided training and inference, PSMNet, iResNet and SGM, one run.
 
     python benchmarks/bench_guided_overhead.py [--nets psmnet-tiny,iresnet-tiny] [--steps 12] [--repeats 2]
-                                               [--amp|--no-amp] [--flush-denormal] [--threads 1]
+                                               [--amp|--no-amp] [--flush-denormal] [--threads 1] [--sgm-repeats 15]
 
 Training: ``gstereo.training.train`` (what ``gstereo train --guide none|train`` runs) on the cpu
 profile's source domain (synthetic, 64 pairs 128x256, max_disp 48, the recipes ``cpu-tiny`` /
@@ -11,12 +11,20 @@ trainer's step callback, the first ``--warmup`` steps of each run left out, the 
 rest; guide none and train alternate ``--repeats`` times. Inference: one eval forward per network
 at ``--size`` with and without 5% hints, alternating, median (bf16 where the pipeline takes it:
 CPUs with native bf16); SGM: :func:`gstereo.sgm.sgm` at ``--sgm-size`` / ``--sgm-disp`` (the
-issue's KITTI size, 375x1242, D = 128) with and without 5% hints, numba warmed up.
+issue's KITTI size, 375x1242, D = 128) with and without 5% hints, numba warmed up, ``--sgm-repeats``
+alternating calls per side (a call takes a third of a second: many are cheap and steady the median).
+``OMP_WAIT_POLICY`` is ``PASSIVE`` unless set: OpenMP threads (numba's SGM threads, torch's) then
+sleep when idle instead of spinning, so process CPU seconds count work, not waiting; spinning
+added 10-15% to SGM's CPU seconds on 2 threads and moved its ratio between 0.99 and 1.06.
 Prints each case's ratio guided / unguided (goal: <= 1.03). ``--flush-denormal`` sets
 ``torch.set_flush_denormal(True)`` first (flush-to-zero), to tell denormal slowdowns apart.
 """
 
 from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # read when the OpenMP runtime loads: before torch / numba
 
 import argparse
 import statistics
@@ -71,6 +79,7 @@ def main() -> None:
     ap.add_argument("--size", default="256x512", help="inference image HxW")
     ap.add_argument("--sgm-size", default="375x1242", help="SGM image HxW")
     ap.add_argument("--sgm-disp", type=int, default=128, help="SGM disparities D")
+    ap.add_argument("--sgm-repeats", type=int, default=15, help="alternating SGM calls per side")
     ap.add_argument("--amp", action=argparse.BooleanOptionalAction, default=None,
                     help="bf16 autocast forced on / off (default: the recipe's, off on CPUs that only emulate bf16)")
     ap.add_argument("--flush-denormal", action="store_true")
@@ -111,9 +120,10 @@ def main() -> None:
             sgm(sl, sr, a.sgm_disp, shints if g else None, smask if g else None)
             return time.process_time() - t0
 
-        rows.append((f"sgm {sh}x{sw} D={a.sgm_disp}", _alternate(run_sgm, 2 * a.repeats)))
+        rows.append((f"sgm {sh}x{sw} D={a.sgm_disp}", _alternate(run_sgm, a.sgm_repeats)))
     amp = {None: "recipe default", True: "bf16 forced", False: "off"}[a.amp]
-    print(f"threads {a.threads}, amp {amp} (bf16 native here: {bf16_native()}), flush denormal {a.flush_denormal}; "
+    print(f"threads {a.threads}, amp {amp} (bf16 native here: {bf16_native()}), flush denormal {a.flush_denormal}, "
+          f"OMP_WAIT_POLICY {os.environ['OMP_WAIT_POLICY']}; "
           "process CPU seconds (training: per step), medians of alternating runs")
     print(f"{'case':<28} {'unguided':>9} {'guided':>9} {'ratio':>7}")
     for name, t in rows:

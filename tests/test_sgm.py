@@ -49,6 +49,22 @@ class TestCensus:
     def test_feature_constant_image_is_zero(self):
         assert not census_transform(np.full((6, 7), 50, np.uint8), (5, 5)).any()
 
+    @pytest.mark.parametrize("window", [(5, 5), (3, 3), (1, 3), (9, 7), (7, 9)])
+    def test_feature_equals_the_definition(self, window):
+        # the definition on an edge-padded image: neighbours row-major, the first in the highest bit
+        rng = np.random.default_rng(window[0] * 10 + window[1])
+        for img in (rng.integers(0, 256, (11, 23), dtype=np.uint8), rng.random((4, 3)).astype(np.float32)):
+            ry, rx = window[0] // 2, window[1] // 2
+            pad = np.pad(img, ((ry, ry), (rx, rx)), mode="edge")
+            H, W = img.shape
+            want = np.zeros((H, W), np.uint64)
+            for dy in range(-ry, ry + 1):
+                for dx in range(-rx, rx + 1):
+                    if dy or dx:
+                        bit = pad[ry + dy : ry + dy + H, rx + dx : rx + dx + W] < img
+                        want = (want << np.uint64(1)) | bit.astype(np.uint64)
+            np.testing.assert_array_equal(census_transform(img, window), want)
+
     def test_exception(self):
         with pytest.raises(GStereoError):
             census_transform(np.zeros((5, 5), np.uint8), (4, 5))
