@@ -6,18 +6,19 @@ from __future__ import annotations
 from typing import Optional
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..errors import GStereoError
 from ..hints import hint_pixels
 
 
-# serial: these take about 1 ms, less than waking threads on a busy CPU
-@njit(cache=True)
+# rows on numba threads: 2-5 ms each on a KITTI frame serially (most pixels of the sky and
+# occlusions fail), so the second thread pays for its wake-up
+@njit(cache=True, parallel=True)
 def _lr(left, right, tol):
     H, W = left.shape
     ok = np.zeros((H, W), np.bool_)
-    for y in range(H):
+    for y in prange(H):
         for x in range(W):
             if not np.isfinite(left[y, x]):  # e.g. not unique
                 continue
@@ -35,14 +36,14 @@ def lr_check(left: np.ndarray, right: np.ndarray, tol: float = 1.0) -> np.ndarra
     """
     if left.shape != right.shape or left.ndim != 2:
         raise GStereoError(f"left/right disparities must be equal (H, W) maps, got {left.shape} and {right.shape}")
-    return _lr(left.astype(np.float32), right.astype(np.float32), float(tol))
+    return _lr(left.astype(np.float32, copy=False), right.astype(np.float32, copy=False), float(tol))
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _fill(disp, valid):
     H, W = disp.shape
     out = disp.copy()
-    for y in range(H):
+    for y in prange(H):
         last = np.full(W, np.nan, np.float32)  # nearest valid value to the left
         v = np.float32(np.nan)
         for x in range(W):
@@ -73,7 +74,7 @@ def fill_invalid(disp: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """
     if disp.shape != valid.shape or disp.ndim != 2:
         raise GStereoError(f"disparity and validity must be equal (H, W) maps, got {disp.shape} and {valid.shape}")
-    return _fill(disp.astype(np.float32), valid.astype(np.bool_))
+    return _fill(disp.astype(np.float32, copy=False), valid.astype(np.bool_, copy=False))
 
 
 @njit(cache=True)
