@@ -321,7 +321,7 @@ def sgm(
     guided = hints is not None and hint_mask is not None and bool(hint_mask.any())
     if guided:
         check_hints(hints, hint_mask, (H, W))
-        hint_mask = hint_mask.astype(bool)
+        hint_mask = hint_mask.astype(bool, copy=False)
     g, m = (hints, hint_mask) if guided else (None, None)
     plan = modulation_plan(hints, hint_mask, k, c) if guided else None  # the weights of both views
     tp = time.perf_counter()

@@ -10,30 +10,38 @@ from numba import njit, prange
 from ..errors import GStereoError
 
 
-@njit(cache=True, parallel=True)
-def _census(gray: np.ndarray, wh: int, ww: int) -> np.ndarray:
-    H, W = gray.shape
-    ry, rx = wh // 2, ww // 2
-    out = np.empty((H, W), np.uint64)
-    one = np.uint64(1)
-    for y in prange(H):
-        code = np.zeros(W, np.uint64)
-        centre = gray[y]
-        pad = np.empty(W + 2 * rx, gray.dtype)  # one window row, the border replicated
-        for dy in range(-ry, ry + 1):
-            src = gray[min(max(y + dy, 0), H - 1)]
-            for x in range(W + 2 * rx):
-                pad[x] = src[min(max(x - rx, 0), W - 1)]
-            for dx in range(-rx, rx + 1):
-                if dy == 0 and dx == 0:
-                    continue
-                # one neighbour for the whole row: contiguous, and unsigned indices (no negative
-                # wraparound), so it vectorises
-                nb = pad[np.uint64(dx + rx):]
-                for x in range(np.uint64(W)):
-                    code[x] = (code[x] << one) | np.uint64(nb[x] < centre[x])
-        out[y] = code
-    return out
+def _kernel(code_t):
+    """The census kernel with ``code_t`` (uint32 or uint64) codes per row. A window neighbour at a
+    time over a whole row: contiguous, with unsigned indices (no negative-index wraparound), so it
+    vectorises; 32-bit codes and 32-bit intensities fill twice the SIMD lanes of 64-bit ones."""
+    one = code_t(1)
+
+    def census(gray: np.ndarray, wh: int, ww: int) -> np.ndarray:
+        H, W = gray.shape
+        ry, rx = wh // 2, ww // 2
+        out = np.empty((H, W), np.uint64)
+        for y in prange(H):
+            code = np.zeros(W, code_t)
+            centre = gray[y]
+            pad = np.empty(W + 2 * rx, gray.dtype)  # one window row, the border replicated
+            for dy in range(-ry, ry + 1):
+                src = gray[min(max(y + dy, 0), H - 1)]
+                for x in range(W + 2 * rx):
+                    pad[x] = src[min(max(x - rx, 0), W - 1)]
+                for dx in range(-rx, rx + 1):
+                    if dy == 0 and dx == 0:
+                        continue
+                    nb = pad[np.uint64(dx + rx):]
+                    for x in range(np.uint64(W)):
+                        code[x] = (code[x] << one) | code_t(nb[x] < centre[x])
+            for x in range(W):
+                out[y, x] = code[x]
+        return out
+
+    return njit(cache=True, parallel=True)(census)
+
+
+_census32, _census64 = _kernel(np.uint32), _kernel(np.uint64)
 
 
 def census_transform(gray: np.ndarray, window: Tuple[int, int] = (5, 5)) -> np.ndarray:
@@ -53,4 +61,7 @@ def census_transform(gray: np.ndarray, window: Tuple[int, int] = (5, 5)) -> np.n
     wh, ww = int(window[0]), int(window[1])
     if wh < 1 or ww < 1 or wh % 2 == 0 or ww % 2 == 0 or wh * ww - 1 > 64 or wh * ww < 2:
         raise GStereoError(f"census window must be odd x odd with 1..64 neighbours, got {tuple(window)}")
-    return _census(np.ascontiguousarray(gray), wh, ww)
+    if wh * ww - 1 > 32:
+        return _census64(np.ascontiguousarray(gray), wh, ww)
+    small = np.issubdtype(gray.dtype, np.integer) and gray.dtype.itemsize <= 2
+    return _census32(np.ascontiguousarray(gray, dtype=np.int32 if small else None), wh, ww)  # exact: int32 holds them

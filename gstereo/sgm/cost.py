@@ -86,8 +86,8 @@ def hamming_cost(
         return _hamming(census_left, census_right, int(max_disp), out, _NO_INDEX, _NO_BASE, _NO_WIN, np.float32(1))
     if modulation.index.shape != census_left.shape:
         raise GStereoError(f"modulation for {modulation.index.shape} does not match the census codes {census_left.shape}")
-    m = modulation
-    return _hamming(census_left, census_right, int(max_disp), out, m.index, m.base, m.win, m.k)
+    return _hamming(census_left, census_right, int(max_disp), out, modulation.index, modulation.base, modulation.win,
+                    modulation.k)
 
 
 _NO_INDEX, _NO_BASE, _NO_WIN = np.empty((0, 0), np.int32), np.empty(0, np.int64), np.empty((0, 1), np.float32)
