@@ -1,7 +1,8 @@
 """PSMNet on CPU: gstereo against the official code (same weights), peak memory, the guide's share.
 
     python benchmarks/bench_psmnet.py [--official DIR] [--height 384 --width 1248] [--repeats 2]
-                                      [--model psmnet] [--amp] [--threads N] [--json F]
+                                      [--model psmnet] [--weights CKPT] [--pair LEFT RIGHT] [--amp]
+                                      [--fp64] [--threads N] [--json F]
 
 ``--official DIR`` is a checkout of https://github.com/JiaRenChang/PSMNet (not vendored; without
 it that side is skipped). Each measurement is one eval forward in a fresh child process (so peak
@@ -9,7 +10,11 @@ memory is not hidden by an earlier one), under ``torch.inference_mode``, on the 
 weights (the official initialisation, seed 0, BatchNorm statistics from one train-mode forward;
 saved once, loaded strictly by both sides) and the same random images. The sides alternate
 ``--repeats`` times (gstereo, official, gstereo, ...) so load from other jobs hits both alike; the
-ratio is of medians. gstereo runs with ``align_corners=False`` like the official code on PyTorch
+ratio is of medians. ``--weights CKPT`` (the official ``pretrained_sceneflow.tar``, or a gstereo
+checkpoint) replaces the random weights on both sides: float32 rounding moves a random network's
+output far more than a trained one's (see ``--fp64``), so agreement to 1e-4 px is only
+meaningful on trained weights; ``--pair LEFT RIGHT`` (e.g. a KITTI frame) replaces the random
+images, and sets the size. gstereo runs with ``align_corners=False`` like the official code on PyTorch
 >= 0.4.1, so their outputs can be compared. The official code runs unmodified except that ``Tensor.cuda`` is made a no-op (it calls ``.cuda()`` inside its forward).
 Then, once each: gstereo with 5% hints (``guided``) and ``gstereo.guidance.guide`` alone on the
 real (B, 2F, D/4, H/4, W/4) volume, in place as at inference (goal: modulation <= 1% of a forward).
@@ -163,6 +168,10 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=1248)
     ap.add_argument("--repeats", type=int, default=2, help="alternating gstereo / official forwards per side")
     ap.add_argument("--model", default="psmnet")
+    ap.add_argument("--weights", dest="checkpoint", default=None,
+                    help="trained checkpoint for both sides (official or gstereo format; omit: random weights)")
+    ap.add_argument("--pair", nargs=2, metavar=("LEFT", "RIGHT"), default=None,
+                    help="a real stereo pair instead of random images (its size replaces --height/--width)")
     ap.add_argument("--density", type=float, default=0.05, help="hint density of the guided run")
     ap.add_argument("--amp", action="store_true", help="also time a bf16-autocast gstereo forward")
     ap.add_argument("--fp64", action="store_true", help="also run gstereo in float64, the reference of both fp32 sides")
@@ -172,6 +181,18 @@ def main() -> None:
     a = ap.parse_args()
     if a.official and not os.path.isfile(os.path.join(a.official, "models", "stackhourglass.py")):
         raise SystemExit(f"error: {a.official} is not a PSMNet checkout (no models/stackhourglass.py)")
+    from gstereo.errors import GStereoError
+    from gstereo.io import read_image
+
+    images = None
+    if a.pair:
+        try:
+            images = [read_image(p) for p in a.pair]
+        except GStereoError as e:
+            raise SystemExit(f"error: {e}") from None
+        if images[0].shape != images[1].shape:
+            raise SystemExit(f"error: the pair's images differ in size: {images[0].shape} vs {images[1].shape}")
+        a.height, a.width = images[0].shape[:2]
     if a.official and min(a.height, a.width) < 256:
         raise SystemExit("error: the official code needs height and width >= 256 (its 64x64 SPP pooling at 1/4)")
     if a.official and a.model != "psmnet":
@@ -179,14 +200,23 @@ def main() -> None:
 
     import torch
 
+    from gstereo.networks.checkpoints import load_checkpoint
     from gstereo.precision import bf16_native
 
     with tempfile.TemporaryDirectory() as tmp:
         torch.manual_seed(0)
         model = _gstereo_model(a.model)
-        _calibrate(model)
+        if a.checkpoint:
+            try:
+                load_checkpoint(model, a.checkpoint)
+            except GStereoError as e:
+                raise SystemExit(f"error: {e}") from None
+        else:
+            _calibrate(model)
         B, H, W = 1, a.height, a.width
-        inputs = {"left": torch.rand(B, 3, H, W), "right": torch.rand(B, 3, H, W),
+        left, right = ((torch.rand(B, 3, H, W) for _ in "lr") if images is None else
+                       (torch.from_numpy(x).permute(2, 0, 1)[None].float() / 255 for x in images))
+        inputs = {"left": left, "right": right,
                   "hints": torch.rand(B, 1, H, W) * (model.cfg["maxdisp"] - 1)}
         inputs["valid"] = (torch.rand(B, 1, H, W) < a.density).float()
         args = dict(vars(a), inputs=os.path.join(tmp, "inputs.pt"), weights=os.path.join(tmp, "weights.pt"))
@@ -196,7 +226,8 @@ def main() -> None:
 
         sides = ["gstereo"] + (["official"] if a.official else [])
         extra = ([] if a.no_guide else ["guided", "guide-alone"]) + (["bf16"] if a.amp else []) + (["fp64"] if a.fp64 else [])
-        print(f"{a.model} {H}x{W} fp32, {a.threads} threads per side, {a.repeats} alternating repeats"
+        print(f"{a.model} {H}x{W} fp32, weights {a.checkpoint or 'random (calibrated BatchNorm)'}, "
+              f"{a.threads} threads per side, {a.repeats} alternating repeats"
               f"{'; this CPU only emulates bf16 (slow)' if a.amp and not bf16_native() else ''}")
         print(f"{'case':<12} {'wall s':>8} {'cpu s':>8} {'peak +MiB':>10}")
         rows: List[Dict[str, Any]] = []

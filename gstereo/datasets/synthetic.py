@@ -537,13 +537,15 @@ class SyntheticDataset(StereoDataset):
         sample = _RENDERED.pop(key, None)
         if sample is None:
             sample = generate(item["seed"], self.height, self.width, self.max_disp, self.domain, item["name"])
+            _RENDERED_BYTES[0] += _nbytes(sample)
         _RENDERED[key] = sample
-        while sum(_nbytes(v) for v in _RENDERED.values()) > CACHE_BYTES and len(_RENDERED) > 1:
-            _RENDERED.popitem(last=False)
+        while _RENDERED_BYTES[0] > CACHE_BYTES and len(_RENDERED) > 1:
+            _RENDERED_BYTES[0] -= _nbytes(_RENDERED.popitem(last=False)[1])
         return copy.deepcopy(sample)
 
 
 _RENDERED: "OrderedDict[tuple, StereoSample]" = OrderedDict()
+_RENDERED_BYTES = [0]  # total of _nbytes over _RENDERED
 
 
 def _nbytes(s: StereoSample) -> int:

@@ -144,6 +144,7 @@ def test_rendered_pairs_are_cached_and_copied(monkeypatch):
     from gstereo.datasets import synthetic
 
     monkeypatch.setattr(synthetic, "_RENDERED", synthetic.OrderedDict())
+    monkeypatch.setattr(synthetic, "_RENDERED_BYTES", [0])
     calls = []
     real = synthetic.generate
     monkeypatch.setattr(synthetic, "generate", lambda *a: calls.append(a) or real(*a))
@@ -156,3 +157,4 @@ def test_rendered_pairs_are_cached_and_copied(monkeypatch):
     monkeypatch.setattr(synthetic, "CACHE_BYTES", 2 * one)
     ds[1], ds[2], ds[0]
     assert len(calls) == 4 and len(synthetic._RENDERED) == 2  # pair 0 had left the cache
+    assert synthetic._RENDERED_BYTES[0] == sum(map(synthetic._nbytes, synthetic._RENDERED.values())) == 2 * one
