@@ -21,7 +21,11 @@ real (B, 2F, D/4, H/4, W/4) volume, in place as at inference (goal: modulation <
 ``--amp`` adds a gstereo bf16-autocast forward and its largest difference from fp32 (px).
 ``--fp64`` adds a gstereo float64 forward, the reference that tells float32 rounding apart from a
 difference in the computation: each fp32 output's distance to it (max, 99.9th percentile, mean)
-says how far float32 alone takes this network, the official code included.
+says how far float32 alone takes this network, the official code included; with ``--official``
+the official code runs in float64 too (its cost volume, allocated as ``torch.FloatTensor``, made
+float64), and the two float64 outputs are compared: whether the two compute the same function.
+It also runs the float64 network on the input as float32 normalises it (``fp64-input32``): how
+far rounding the input to float32, and nothing else, moves the output.
 
 Peak memory = the child's peak resident set (``getrusage`` maxrss) minus its resident set just
 before the forward, i.e. what the forward adds. Times: wall and process CPU seconds (CPU seconds
@@ -99,7 +103,7 @@ def _case(args: Dict[str, Any], what: str, results) -> None:
     H, W = left.shape[-2:]
     model = _gstereo_model(args["model"])
     cfg = model.cfg
-    if what == "official":
+    if what.startswith("official"):
         model = _official_model(args["official"], cfg["maxdisp"])
     model.load_state_dict(torch.load(args["weights"]), strict=True)
     model.eval()
@@ -116,11 +120,18 @@ def _case(args: Dict[str, Any], what: str, results) -> None:
             gl, vl = pad.pad(hints), pad.pad(valid)
             before, t0, c0 = _rss_mb(), time.perf_counter(), time.process_time()
             guidance.guide(vol, gl, vl, stride=4, k=10.0, c=1.0, mode=cfg["guide_mode"], inplace=True)
-        elif what == "official":
+        elif what.startswith("official"):
+            if what == "official-fp64":
+                torch.FloatTensor = torch.DoubleTensor  # the official forward allocates its volume as FloatTensor
+                model.double()
+                xl, xr = (pad.pad(normalize(x.double(), cfg["mean"], cfg["std"])) for x in (left, right))
             before, t0, c0 = _rss_mb(), time.perf_counter(), time.process_time()
             disp = pad.unpad(model(xl, xr).unsqueeze(1))
-        elif what == "fp64":
+        elif what.startswith("fp64"):
             model.double()
+            if what == "fp64-input32":  # the float32-normalised input, exactly, through the float64 network
+                mean, std = (torch.tensor(cfg[key], dtype=torch.float64).view(1, 3, 1, 1) for key in ("mean", "std"))
+                left, right = (normalize(x, cfg["mean"], cfg["std"]).double() * std + mean for x in (left, right))
             before, t0, c0 = _rss_mb(), time.perf_counter(), time.process_time()
             disp = model(left.double(), right.double())
         else:
@@ -225,17 +236,18 @@ def main() -> None:
         del model, inputs
 
         sides = ["gstereo"] + (["official"] if a.official else [])
-        extra = ([] if a.no_guide else ["guided", "guide-alone"]) + (["bf16"] if a.amp else []) + (["fp64"] if a.fp64 else [])
+        extra = ([] if a.no_guide else ["guided", "guide-alone"]) + (["bf16"] if a.amp else []) + (["fp64", "fp64-input32"] if a.fp64 else [])
+        extra += ["official-fp64"] if a.fp64 and a.official else []
         print(f"{a.model} {H}x{W} fp32, weights {a.checkpoint or 'random (calibrated BatchNorm)'}, "
               f"{a.threads} threads per side, {a.repeats} alternating repeats"
               f"{'; this CPU only emulates bf16 (slow)' if a.amp and not bf16_native() else ''}")
-        print(f"{'case':<12} {'wall s':>8} {'cpu s':>8} {'peak +MiB':>10}")
+        print(f"{'case':<14} {'wall s':>8} {'cpu s':>8} {'peak +MiB':>10}")
         rows: List[Dict[str, Any]] = []
         for what in sides * a.repeats + extra:
             r = _child(args, what)
             rows.append(r)
             peak = "-" if r["peak_mib"] is None else f"{r['peak_mib']:.0f}"
-            print(f"{r['case']:<12} {r['wall_s']:>8.3f} {r['cpu_s']:>8.3f} {peak:>10}", flush=True)
+            print(f"{r['case']:<14} {r['wall_s']:>8.3f} {r['cpu_s']:>8.3f} {peak:>10}", flush=True)
 
         by: Dict[str, List[Dict[str, Any]]] = {}
         for r in rows:
@@ -273,6 +285,14 @@ def main() -> None:
             res["fp32_error_px"] = {side: _error(by[side][0], ref) for side in sides}
             for side, e in res["fp32_error_px"].items():
                 print(f"{side} fp32 vs gstereo fp64: max {e['max']:.2e}, 99.9% {e['p99.9']:.2e}, mean {e['mean']:.2e} px")
+            res["fp64_input32_error_px"] = _error(by["fp64-input32"][0], ref)
+            e = res["fp64_input32_error_px"]
+            print(f"gstereo fp64 on the float32-normalised input vs gstereo fp64 (rounding of the input alone): "
+                  f"max {e['max']:.2e}, 99.9% {e['p99.9']:.2e}, mean {e['mean']:.2e} px")
+            if a.official:
+                res["fp64_max_diff_px"] = _max_diff(by["official-fp64"][0], ref)
+                print(f"official fp64 vs gstereo fp64 (the computation itself, without float32 rounding): at most "
+                      f"{res['fp64_max_diff_px']:.2e} px  [goal <= 1e-4]")
     if a.json_out:
         tmp_out = a.json_out + ".tmp"
         with open(tmp_out, "w") as f:

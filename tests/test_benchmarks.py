@@ -44,8 +44,10 @@ def test_bench_psmnet_on_a_real_pair_and_trained_weights(tmp_path):
     res = json.loads(out.read_text())
     err = res["fp32_error_px"]["gstereo"]
     assert 0 <= err["mean"] <= err["p99.9"] <= err["max"] < 0.1
-    assert [row["case"] for row in res["rows"]] == ["gstereo", "fp64"]
+    assert [row["case"] for row in res["rows"]] == ["gstereo", "fp64", "fp64-input32"]
     assert f"max {err['max']:.2e}" in r.stdout
+    rounding = res["fp64_input32_error_px"]  # the input's float32 rounding alone moves it, but less than fp32 does
+    assert 0 < rounding["mean"] < err["mean"]
 
 
 @pytest.mark.parametrize("args, message", [
