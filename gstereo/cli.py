@@ -511,8 +511,9 @@ def reproduce(
     dry_run: bool = typer.Option(False, "--dry-run", help="print the plan (every training and run, its inputs and whether they exist) and exit"),
     jobs: Optional[int] = typer.Option(None, min=1, help="worker processes (default: 2 for a CPU job on 2+ cores, else 1); --threads is per worker"),
 ) -> None:
-    """Reproduce the paper's tables: train what they need, run what has no record yet, print them beside the paper."""
-    from .experiments.report import render
+    """Reproduce the paper's tables: train what they need, run what has no record yet, print them beside the
+    paper, then the paper's claims on them: held, not held or not measured."""
+    from .experiments.report import claims_section, render
 
     if format not in ("markdown", "latex"):
         _fail(f"--format must be markdown or latex, got {format!r}")
@@ -521,6 +522,7 @@ def reproduce(
 
     records = {r["id"]: r for r in load_records(results)}
     typer.echo(render(m, records, format, table))
+    typer.echo(claims_section(m, records, format, summary.failed, table))
     if summary.failed:
         raise typer.Exit(EXIT_FAILED)  # some runs or trainings failed: the summary names them
 
@@ -563,11 +565,13 @@ def report(
     data_root: Optional[Path] = typer.Option(None),
     plots: Optional[Path] = typer.Option(None, help="folder for the figures (default results/report/<profile>)"),
     plot_format: str = typer.Option("png", "--plot-format", help="png | pdf | svg (vector formats for LaTeX)"),
-    out: Optional[Path] = typer.Option(None, help="write the report to this file instead of stdout"),
+    out: Optional[Path] = typer.Option(None, help="write the report to this file instead of stdout (csv / json: the claims go to <name>.claims.<ext> beside it)"),
+    claims: bool = typer.Option(False, "--claims", help="only the paper's claims: held / not held / not measured (csv / json: one row per claim and variant)"),
 ) -> None:
-    """Collate the run records into the paper's tables (paper, ours, difference) or a CSV / JSON table; save the figures."""
+    """Collate the run records into the paper's tables (paper, ours, difference) and the paper's claims on
+    them, or a CSV / JSON table; save the figures."""
     from .experiments.plots import save_plots
-    from .experiments.report import check_format, report as render_report
+    from .experiments.report import check_format, claims_section, report as render_report
     from .records import atomic_write_text
     from .results import frame, read
     from .viz import FIGURE_FORMATS
@@ -579,12 +583,22 @@ def report(
     for path, why in damaged:
         typer.echo(f"warning: damaged record {path}: {why} (`gstereo reproduce` runs it again)", err=True)
     df = frame(recs, m)
-    text = render_report(m, df, format, table or None)
+    section = claims_section(m, df, format, tables=table or None)
+    tabular = format in ("csv", "json")
+    text = section if claims else render_report(m, df, format, table or None)
+    if not claims and not tabular and section:
+        text += "\n" + section
     if out:
         atomic_write_text(out, text)
         typer.echo(f"wrote {out}", err=True)
+        if tabular and not claims and section:
+            side = out.with_name(f"{out.stem}.claims{out.suffix}")
+            atomic_write_text(side, section)
+            typer.echo(f"wrote {side}", err=True)
     else:
         typer.echo(text, nl=not text.endswith("\n"))
+    if claims:
+        return
     for p in save_plots(m, df, plots or results / "report" / m.profile, plot_format):
         typer.echo(f"wrote {p}", err=True)
 

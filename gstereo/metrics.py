@@ -15,11 +15,12 @@ Conventions (named in every run record, see :data:`CONVENTION`):
 
 from __future__ import annotations
 
-from typing import Dict, Iterable, List, Mapping, Optional, Sequence
+from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
 KITTI_THRESHOLDS = (2.0, 3.0, 4.0, 5.0)
+REGIONS = ("all", "nog", "noc", "occ")
 MIDDLEBURY_THRESHOLDS = (0.5, 1.0, 2.0, 4.0)
 
 CONVENTION = {
@@ -29,6 +30,12 @@ CONVENTION = {
     "aggregation": "'metrics'/'regions' = per-image metrics averaged over images; 'pooled' = errors summed over all pixels of all images",
     "masks": "all = GT valid; nog = GT valid without hint; noc/occ from the dataset's non-occlusion mask",
 }
+
+
+def split_key(key: str) -> Tuple[str, str]:
+    """``"nog.bad2"`` -> ``("nog", "bad2")``; ``"bad0.5"`` -> ``("", "bad0.5")`` (All region)."""
+    head, _, rest = key.partition(".")
+    return (head, rest) if head in REGIONS and rest else ("", key)
 
 
 def bad_key(tau: float) -> str:

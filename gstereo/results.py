@@ -14,11 +14,12 @@ them) when a matrix is given. Damaged files found while loading are in ``df.attr
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Dict, Iterable, List, Mapping, Tuple, Union
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Tuple, Union
 
 import pandas as pd
 
 from .errors import GStereoError
+from .metrics import split_key
 from .records import load_records
 
 PathLike = Union[str, Path]
@@ -154,3 +155,24 @@ def load_per_image(results_dir: PathLike = "results", matrix: Any = None) -> pd.
     df = per_image_frame(recs, matrix)
     df.attrs["damaged"] = damaged
     return df
+
+
+Records = Union[Mapping[str, Mapping[str, Any]], pd.DataFrame]  # id -> record, or a results frame
+Lookup = Callable[[Optional[str], str], Optional[float]]
+
+
+def lookup(records: Records) -> Lookup:
+    """``value(run_id, key)`` over the results frame of ``records``: ``bad2`` -> the All region,
+    ``nog.bad2`` -> region ``nog``; None when the run, region or metric is absent or NaN."""
+    df = records if isinstance(records, pd.DataFrame) else frame(records.values())
+    table = df.set_index(["run_id", "region"])
+    table = table[~table.index.duplicated()]
+
+    def value(rid: Optional[str], key: str) -> Optional[float]:
+        region, m = split_key(key)
+        if rid is None or m not in table.columns or (rid, region or "all") not in table.index:
+            return None
+        v = table.at[(rid, region or "all"), m]
+        return None if v is None or pd.isna(v) else float(v)
+
+    return value

@@ -144,6 +144,7 @@ tables:
     title: "Experimental results on KITTI 2015"
     label: tab:kitti
     eval: kitti15
+    headline: bad3   # Sec. 4.2: "the >3 error rate, usually taken as the reference metric in KITTI"
     flags: [SceneFlow, KITTI 12, Train, Test]
     columns: [bad2, bad3, bad4, bad5, avg]
     blocks:
@@ -172,6 +173,7 @@ tables:
     title: "Experimental results on Middlebury v3 (additional split, quarter resolution)"
     label: tab:middlebury
     eval: middlebury_additionalQ
+    headline: bad2   # the Middlebury v3 benchmark's default (bad 2.0); Sec. 4.3: PSMNet-gd-tr trades >0.5 and >1 for >2 and >4
     flags: [SceneFlow, trainingQ, Train, Test]
     columns: [bad0.5, bad1, bad2, bad4, avg]
     blocks:
@@ -200,6 +202,7 @@ tables:
     title: "Experimental results on ETH3D (fine-tune / test split of the paper)"
     label: tab:eth
     eval: eth3d_test
+    headline: bad2   # as Middlebury; Sec. 4.4: PSMNet-gd-tr "decimates [...] errors greater than 2 and 4 at the cost of [...] 0.5 and 1"
     flags: [SceneFlow, ETH3D, Train, Test]
     columns: [bad0.5, bad1, bad2, bad4, avg]
     blocks:
@@ -408,6 +411,116 @@ tables:
           - {name: RAFT-Stereo-gd-tr 5%, model: raft-gd-tr, guide: test, run: *gd5, ref: [3.3, null, null]}
           - {name: RAFT-Stereo-vpp-tr 1%, model: raft-vpp-tr, guide: test, run: *vpp1, ref: [3.6, null, null]}
           - {name: RAFT-Stereo-vpp-tr 5%, model: raft-vpp-tr, guide: test, run: *vpp5, ref: [4.1, null, null]}
+
+# The paper's directional claims, checked by `gstereo report` on the records (its claims section;
+# `gstereo report --claims` prints only that). Each entry is one claim per block (`blocks: "*"`), per
+# metric and per combination of the `for:` values ("{name}" in any string takes each value in turn).
+#   table     the table whose cells are compared
+#   a, b      the cells: a row name, or in a grid table "group[k=10,c=1]" (a cell) / "group[none]" (no modulation)
+#   metrics   metric keys of the table's columns, "headline" (the table's `headline`) or "*" (every column);
+#             a grid table compares its `metric`
+#   relation  "<": a < factor * b (factor 1 by default; "more than halved" is 0.5);
+#             "best": a is the best cell of its grid, or within `within` (relative) of the best
+#   margin    the relative improvement it needs to count as shown: (factor * b - a) / (factor * b) >= margin
+#             (for "best": ((1 + within) * best - a) / ((1 + within) * best) >= margin); 0.02 is the spread of
+#             the cpu profile's 8 synthetic pairs. The paper's own numbers must satisfy every claim (a test).
+#   source    the sentence of the paper it comes from
+claims:
+  - id: "{table}.{net}.gd"
+    for: {table: [kitti15, middlebury, eth3d], net: [iResNet, PSMNet]}
+    table: "{table}"
+    a: "{net}-gd"
+    b: "{net}"
+    metrics: [headline, avg]
+    relation: "<"
+    source: "Sec. 1: \"Given sparse (< 5% density) depth inputs, applying our method to pre-trained models always boosts its accuracy, either when the network is trained on synthetic data only or fine-tuned on the target environments.\""
+  - id: "{table}.{net}.gd-tr"
+    for: {table: [kitti15, middlebury, eth3d], net: [iResNet, PSMNet]}
+    table: "{table}"
+    a: "{net}-gd-tr"
+    b: "{net}-gd"
+    metrics: [headline, avg]
+    relation: "<"
+    source: "Sec. 4.3: \"applying feature enhancement on both pre-trained models or training new instances from scratch gradually reduces the errors as observed on KITTI experiments.\""
+  - id: "{table}.{net}.ft"
+    for: {table: [kitti15, middlebury, eth3d], net: [iResNet, PSMNet]}
+    table: "{table}"
+    a: "{net}-ft"
+    b: "{net}"
+    metrics: [headline, avg]
+    relation: "<"
+    source: "Sec. 1: \"deep networks are fine-tuned in the target environment to ameliorate domain shift issues\"; Sec. 4.4: \"fine-tuning the baseline models enables to significantly increase the accuracy of both\""
+  - id: "{table}.{net}.ft-gd"
+    for: {table: [kitti15, middlebury, eth3d], net: [iResNet, PSMNet]}
+    table: "{table}"
+    a: "{net}-ft-gd"
+    b: "{net}-ft"
+    metrics: [headline, avg]
+    relation: "<"
+    source: "Sec. 4.2: \"we can also apply the feature enhancement paradigm to fine-tuned models. [...] our technique applied to the fine-tuned models still improves their accuracy.\""
+  - id: "{table}.{net}.ft-gd-tr"
+    for: {table: [kitti15, middlebury, eth3d], net: [iResNet, PSMNet]}
+    table: "{table}"
+    a: "{net}-ft-gd-tr"
+    b: "{net}-ft-gd"
+    metrics: [headline, avg]
+    relation: "<"
+    source: "Sec. 4.2: \"fine-tuning the networks pre-trained to exploit feature enhancement leads to the best results across all configurations\""
+  - id: "ablation.{net}.beats-none"
+    for: {net: [iResNet, PSMNet]}
+    table: ablation
+    a: "{net}[k=10,c=1]"
+    b: "{net}[none]"
+    relation: "<"
+    source: "Sec. 4.1: \"Table 1 shows how the average error varies with different values of k and c. According to this outcome, for both networks we will fix k and c, respectively, to 10 and 1\""
+  - id: "ablation.{net}.best"
+    for: {net: [iResNet, PSMNet]}
+    table: ablation
+    a: "{net}[k=10,c=1]"
+    relation: best
+    within: 0.05
+    margin: 0
+    source: "Sec. 4.1: \"According to this outcome, for both networks we will fix k and c, respectively, to 10 and 1 for all the following experiments.\""
+  - id: sgm_kitti.all
+    table: sgm_kitti
+    blocks: "*"
+    a: SGM-gd
+    b: SGM
+    metrics: "*"
+    relation: "<"
+    source: "Sec. 4.5: \"With both datasets we can notice dramatic improvements in all metrics.\""
+  - id: sgm_kitti.halved
+    table: sgm_kitti
+    blocks: "*"
+    a: SGM-gd
+    b: SGM
+    metrics: [bad2]
+    relation: "<"
+    factor: 0.5
+    source: "Sec. 4.5: \"In particular, the amount of outliers >2 is more than halved\""
+  - id: sgm_more.all
+    table: sgm_more
+    blocks: "*"
+    a: SGM-gd
+    b: SGM
+    metrics: "*"
+    relation: "<"
+    source: "Sec. 4.5: \"The error rate is reduced by about 5.5% for >0.5 on the three experiments, by about 7.5% for >1, nearly halved on Middlebury and reduced by a factor 2.5 on ETH3D for >2, and by 6, 6 and 3% for >4. Finally, average errors are reduced by 1.1 on Middlebury and 1.4 on ETH3D.\""
+  - id: "lidar.{net}{gd}.marin"
+    for: {net: [iResNet, iResNet-ft, PSMNet, PSMNet-ft], gd: [-gd, -gd-tr]}
+    table: lidar
+    a: "{net}{gd}"
+    b: "{net}+Marin et al. (opt.)"
+    metrics: [bad2, nog.bad2]
+    relation: "<"
+    source: "Sec. 4.6: \"Our proposal consistently outperforms fusion approaches by a large margin, evaluating on all pixels (All) as well as excluding those with Lidar (NoG) to stress that the improvement yielded by our method is not limited to pixels with associated Lidar measurement\""
+  - id: lidar.SGM-gd.marin
+    table: lidar
+    a: SGM-gd
+    b: SGM+Marin et al. (opt.)
+    metrics: [bad2, nog.bad2]
+    relation: "<"
+    source: "Sec. 4.6: \"Our proposal consistently outperforms fusion approaches by a large margin, evaluating on all pixels (All) as well as excluding those with Lidar (NoG)\""
 
 figures:
   density:

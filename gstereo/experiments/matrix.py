@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from ..errors import GStereoError
+from ..metrics import split_key
+from .claims import Claim, parse as parse_claims
 from .config import Config, Key, data_root
 
 CHECKPOINT = "checkpoint.pt"  # = gstereo.training.loop.CHECKPOINT (tests check they agree)
@@ -101,6 +103,7 @@ class Table:
     blocks: List[Block] = field(default_factory=list)
     rows: List[Row] = field(default_factory=list)
     metric: str = "avg"
+    headline: str = ""  # the table's reference metric (the claims' "headline")
     grid_rows: Tuple[str, List[float]] = ("c", [])
     grid_cols: Tuple[str, List[float]] = ("k", [])
     groups: List[GridGroup] = field(default_factory=list)
@@ -150,6 +153,7 @@ class Matrix:
     trains: Dict[str, Train]
     name_paths: Dict[str, Dict[str, Tuple[Key, ...]]] = field(default_factory=dict)  # for check_names
     absent: List[Absent] = field(default_factory=list)  # evaluation sets skipped: data absent here
+    claims: List[Claim] = field(default_factory=list)  # the paper's claims on these tables (claims.py)
 
     def select(self, names: Sequence[str]) -> List[str]:
         """Run ids of the named tables / figures (``all``: everything), in matrix order."""
@@ -454,7 +458,7 @@ class _Expander:
         p: Tuple[Key, ...] = ("tables", name)
         t = self._mapping(p, t)
         kind = t.get("kind", "rows")
-        tab = Table(name, str(t.get("title", name)), str(t.get("label", "")), kind)
+        tab = Table(name, str(t.get("title", name)), str(t.get("label", "")), kind, headline=str(t.get("headline", "")))
         if kind == "grid":
             return self._grid(p, t, tab)
         if kind != "rows":
@@ -551,15 +555,6 @@ class _Expander:
         return fig
 
 
-REGIONS = ("all", "nog", "noc", "occ")
-
-
-def split_key(key: str) -> Tuple[str, str]:
-    """``"nog.bad2"`` -> ``("nog", "bad2")``; ``"bad0.5"`` -> ``("", "bad0.5")`` (All region)."""
-    head, _, rest = key.partition(".")
-    return (head, rest) if head in REGIONS and rest else ("", key)
-
-
 def _header(key: str) -> str:
     """Column header of a metric key: ``bad2`` -> ``>2``, ``avg`` -> ``avg.``, ``nog.bad2`` -> ``>2 NoG``."""
     region, m = split_key(key)
@@ -580,7 +575,7 @@ def expand(
     figs_raw = ex._mapping(("figures",), cfg.data.get("figures") or {})
     figures = {n: ex.figure(n, f) for n, f in figs_raw.items()}
     return Matrix(profile, cfg.path, Path(results_dir), tables, figures, ex.runs, ex.trains,
-                  {"dataset": ex.spec_paths, "model": ex.pipeline_paths}, list(ex.absent))
+                  {"dataset": ex.spec_paths, "model": ex.pipeline_paths}, list(ex.absent), parse_claims(cfg, tables))
 
 
 def check_names(cfg: Config, matrix: Matrix) -> None:

@@ -10,16 +10,15 @@ write the frame itself. All metrics here are errors: lower is better (↓).
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import pandas as pd
 
 from ..errors import GStereoError
-from ..results import frame
-from .matrix import Matrix, Table, split_key
+from ..results import Records, frame, lookup  # noqa: F401  (lookup: also report.lookup)
+from . import claims as C
+from .matrix import Matrix, Table
 
-Records = Union[Mapping[str, Mapping[str, Any]], pd.DataFrame]  # id -> record, or a results frame
-Lookup = Callable[[Optional[str], str], Optional[float]]
 MISSING = "—"
 FORMATS = ("csv", "json", "markdown", "latex")
 TABLE_FORMATS = ("markdown", "latex")
@@ -30,23 +29,6 @@ def check_format(fmt: str, allowed: Sequence[str] = FORMATS, option: str = "--fo
     if fmt not in allowed:
         raise GStereoError(f"{option} must be one of {', '.join(allowed)}; got {fmt!r}")
     return fmt
-
-
-def lookup(records: Records) -> Lookup:
-    """``value(run_id, key)`` over the results frame of ``records``: ``bad2`` -> the All region,
-    ``nog.bad2`` -> region ``nog``; None when the run, region or metric is absent or NaN."""
-    df = records if isinstance(records, pd.DataFrame) else frame(records.values())
-    table = df.set_index(["run_id", "region"])
-    table = table[~table.index.duplicated()]
-
-    def value(rid: Optional[str], key: str) -> Optional[float]:
-        region, m = split_key(key)
-        if rid is None or m not in table.columns or (rid, region or "all") not in table.index:
-            return None
-        v = table.at[(rid, region or "all"), m]
-        return None if v is None or pd.isna(v) else float(v)
-
-    return value
 
 
 def _decimals(values: Iterable[Optional[float]]) -> int:
@@ -376,3 +358,77 @@ def kc_grid_text(table: Table, records: Records, variant: str) -> str:
                 cells.append(f"{_fmt(o, dec) + mark:>12}")
             out.append(f"{rv:>10g}" + "".join(cells))
     return "\n".join(out) + "\n"
+
+
+# ----------------------------------------------------------------------------- the claims section
+
+
+def _pct(v: Optional[float]) -> str:
+    return MISSING if _none(v) is None else f"{v:+.1%}"
+
+
+def _summary(df: pd.DataFrame, labels: Dict[str, str]) -> List[str]:
+    """``synthetic (label): 97 of 109 held, 9 not held, 3 not measured`` per variant."""
+    out = []
+    for v, n in C.counts(df).items():
+        lab = f" ({labels[v]})" if labels.get(v) else ""
+        out.append(f"{v}{lab}: {n[C.HELD]} of {n['total']} held, {n[C.NOT_HELD]} not held, "
+                   f"{n[C.NOT_MEASURED]} not measured")
+    return out
+
+
+def claims_markdown(df: pd.DataFrame, labels: Dict[str, str]) -> str:
+    """The claims section: counts per variant, one table per variant, the paper's sentences."""
+    out = ["## The paper's claims, checked", "",
+           "Each claim compares two cells (errors: lower is better). margin = (t - a) / t with t = factor x b, "
+           "or (1 + within) x the grid's best; held = margin >= needed (the paper's own margin beside ours).", ""]
+    out += [f"- {line}" for line in _summary(df, labels)]
+    for v, part in df.groupby("variant", sort=False):
+        out += ["", f"### Claims, evaluation: {v}", "",
+                "| claim | a | relation | b | metric | a ours | b ours | margin | needed | status | a paper | b paper | margin paper |",
+                "|---|---|---|---|---|--:|--:|--:|--:|---|--:|--:|--:|"]
+        for r in part.itertuples(index=False):
+            status = f"{r.status} ({r.why})" if r.why else r.status
+            out.append(f"| {r.claim} | {r.a} | {r.relation} | {r.b} | {r.metric} | {_fmt(_none(r.ours_a), 3)} | "
+                       f"{_fmt(_none(r.ours_b), 3)} | {_pct(r.margin)} | {r.needed:.0%} | {status} | "
+                       f"{_fmt(_none(r.paper_a), 3)} | {_fmt(_none(r.paper_b), 3)} | {_pct(r.paper_margin)} |")
+    out += ["", "Where the claims come from:", ""]
+    for source, ids in df.groupby("source", sort=False)["claim"]:
+        names = list(dict.fromkeys(ids))
+        shown = ", ".join(names[:2]) + (f" and {len(names) - 2} more" if len(names) > 2 else "")
+        out.append(f"- {shown}: {source}")
+    return "\n".join(out) + "\n"
+
+
+def claims_latex(df: pd.DataFrame, labels: Dict[str, str]) -> str:
+    """The claims section as LaTeX, one ``longtable`` per variant (needs booktabs, longtable)."""
+    out = ["% the paper's claims, checked by gstereo: needs \\usepackage{booktabs,longtable}",
+           "\\section*{The paper's claims, checked}", "\\begin{itemize}"]
+    out += [f"\\item {_escape(line)}" for line in _summary(df, labels)] + ["\\end{itemize}"]
+    for v, part in df.groupby("variant", sort=False):
+        out += ["{\\small", "\\begin{longtable}{lllrrrrl}",
+                f"\\caption{{The paper's claims, evaluation: {_escape(str(v))}}}\\\\", "\\toprule",
+                "claim & a & relation, b & metric & ours: a & b & margin & status (paper margin) \\\\",
+                "\\midrule", "\\endhead"]
+        for r in part.itertuples(index=False):
+            cells = [r.claim, r.a, f"{r.relation} {r.b}", r.metric, _fmt(_none(r.ours_a), 3), _fmt(_none(r.ours_b), 3),
+                     _pct(r.margin), f"{r.status} ({_pct(r.paper_margin)})"]
+            out.append(" & ".join(_escape(str(c)).replace(MISSING, "--") for c in cells) + " \\\\")
+        out += ["\\bottomrule", "\\end{longtable}", "}"]
+    return "\n".join(out) + "\n"
+
+
+def claims_section(matrix: Matrix, records: Records, fmt: str = "markdown", failed: Optional[Dict[str, str]] = None,
+                   tables: Optional[Sequence[str]] = None) -> str:
+    """The claims of ``tables`` (None: all) in ``fmt``: markdown / latex text, or the claims frame as
+    csv / json (one row per claim and variant); empty when no claim applies."""
+    check_format(fmt)
+    df = C.claims_frame(matrix, records, failed, tables)
+    if df.empty:
+        return ""
+    if fmt == "csv":
+        return df.to_csv(index=False)
+    if fmt == "json":
+        return df.to_json(orient="records", indent=1) + "\n"
+    labels = C.variant_labels(matrix)
+    return claims_markdown(df, labels) if fmt == "markdown" else claims_latex(df, labels)

@@ -89,17 +89,23 @@ def build() -> Type[BaseModel]:
     Axis = create_model("GridAxis", __config__=_CONFIG, param=(str, ...), values=(List[Number], ...))
     Group = create_model("GridGroup", __config__=_CONFIG, name=(str, ...), model=(str, ...),
                          ref=(Optional[List[List[Optional[Number]]]], None), baseline_ref=(Optional[Number], None))
-    Table = _section("Table", ("title", "label", "paper", "kind", "eval", "flags", "columns", "blocks", "metric", "rows", "cols", "groups"), {
+    Table = _section("Table", ("title", "label", "paper", "kind", "eval", "flags", "columns", "headline", "blocks", "metric", "rows", "cols", "groups"), {
         "title": Str, "label": Str, "paper": bool, "kind": typing.Literal["rows", "grid"], "eval": Str, "flags": List[str],
+        "headline": Metric,
         "columns": List[Union[Metric, Column]], "blocks": List[Block], "metric": Metric, "rows": Axis, "cols": Axis,
         "groups": List[Group]})
     Series = create_model("Series", __config__=_CONFIG, name=(str, ...), model=(str, ...), guide=(Optional[str], None))
     Figure = _section("Figure", ("title", "eval", "metric", "param", "values", "run", "series"), {
         "title": Str, "eval": Str, "metric": Metric, "param": Str, "values": List[Number], "run": Run, "series": List[Series]})
+    Claim = create_model(
+        "Claim", __config__=_CONFIG, id=(str, ...), table=(str, ...), a=(str, ...), b=(Optional[str], None),
+        metrics=(Optional[Union[typing.Literal["*"], List[str]]], None), blocks=(Optional[typing.Literal["*"]], None),
+        relation=(typing.Literal["<", "best"], "<"), factor=(Number, 1.0), within=(Number, 0.0), margin=(Number, 0.02),
+        source=(str, ...), **{"for": (Optional[Dict[str, List[Union[str, Number]]]], None)})
     sections = {
         "data_root": Str, "mono_dir": Str, "defaults": Run, "learned_nets": List[str], "networks": Dict[str, Network],
         "datasets": Dict[str, Union[Spec, List[Spec]]], "recipes": Dict[str, Recipe], "models": Dict[str, Model],
-        "tables": Dict[str, Table], "figures": Dict[str, Figure],
+        "tables": Dict[str, Table], "figures": Dict[str, Figure], "claims": List[Claim],
     }
     Profile = _section("Profile", list(sections), sections)
     top = dict(sections, version=int, default_profile=Str, include=Str, profiles=Dict[str, Profile])
@@ -159,7 +165,7 @@ _WHAT = {"ExperimentsFile": "the top level", "Profile": "a profile", "RunFields"
          "Recipe": "a recipe (TrainConfig fields, by_net)", "RecipeOverride": "a by_net override (TrainConfig)",
          "DatasetSpec": "a dataset spec", "Training": "a training", "Model": "a model", "Network": "a network",
          "Row": "a row", "Block": "a block", "Table": "a table", "Figure": "a figure", "Series": "a series",
-         "Column": "a column", "GridAxis": "a grid axis", "GridGroup": "a grid group"}
+         "Column": "a column", "GridAxis": "a grid axis", "GridGroup": "a grid group", "Claim": "a claim"}
 
 
 _FLAT = ("RunFields", "Recipe", "RecipeOverride")
