@@ -467,13 +467,19 @@ def sweep(
 _TABLE_HELP = "table name (ablation, kitti15, middlebury, eth3d, sgm_kitti, sgm_more, lidar, density) or all; repeatable"
 
 
-def _matrix(config: Optional[Path], profile: Optional[str], results: Path, data_root: Optional[Path], check: bool):
+def _matrix(config: Optional[Path], profile: Optional[str], results: Path, data_root: Optional[Path], check: bool,
+            retrain: bool = False):
     from .experiments import load_matrix
 
-    return load_matrix(str(config) if config else None, profile, results, str(data_root) if data_root else None, check)
+    return load_matrix(str(config) if config else None, profile, results, str(data_root) if data_root else None, check,
+                       retrain)
 
 
-def _reproduce(tables: List[str], profile, config, results, data_root, shard, threads=None, dry_run=False, jobs=None):
+_RETRAIN_HELP = "train the networks the profile takes from the package's shipped weights, from scratch (cpu: about an hour)"
+
+
+def _reproduce(tables: List[str], profile, config, results, data_root, shard, threads=None, dry_run=False, jobs=None,
+               retrain=False):
     from .experiments import parse_shard
     from .experiments.runner import plan, reproduce as run_tables
 
@@ -483,7 +489,7 @@ def _reproduce(tables: List[str], profile, config, results, data_root, shard, th
 
         torch.set_num_threads(threads)
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # SGM's sweeps and cost
-    m = _matrix(config, profile, results, data_root, check=True)
+    m = _matrix(config, profile, results, data_root, check=True, retrain=retrain)
     if dry_run:
         typer.echo("\n".join(plan(m, tables, parse_shard(shard))))
         raise typer.Exit(0)
@@ -495,6 +501,12 @@ def _reproduce(tables: List[str], profile, config, results, data_root, shard, th
     typer.echo(f"{summary.line()}", err=True)
     for rid, msg in summary.failed.items():
         typer.echo(f"failed {rid}: {msg}", err=True)
+    if retrain and m.shipped:
+        from .experiments.runner import training_seconds
+
+        secs = training_seconds(m, [t for t in m.shipped_trains.values() if t in m.trains])
+        typer.echo(f"the trainings of the {len(m.shipped)} shipped networks took {secs / 60:.1f} min of work "
+                   f"(write them into the package: python -m gstereo.networks.shipped --results {results})", err=True)
     return m, summary
 
 
@@ -510,6 +522,7 @@ def reproduce(
     threads: Optional[int] = typer.Option(None, help="torch CPU threads (1 on a machine shared with other jobs)"),
     dry_run: bool = typer.Option(False, "--dry-run", help="print the plan (every training and run, its inputs and whether they exist) and exit"),
     jobs: Optional[int] = typer.Option(None, min=1, help="worker processes (default: 2 for a CPU job on 2+ cores, else 1); --threads is per worker"),
+    retrain: bool = typer.Option(False, "--retrain", help=_RETRAIN_HELP),
 ) -> None:
     """Reproduce the paper's tables: train what they need, run what has no record yet, print them beside the
     paper, then the paper's claims on them: held, not held or not measured."""
@@ -517,7 +530,7 @@ def reproduce(
 
     if format not in ("markdown", "latex"):
         _fail(f"--format must be markdown or latex, got {format!r}")
-    m, summary = _reproduce(table, profile, config, results, data_root, shard, threads, dry_run, jobs)
+    m, summary = _reproduce(table, profile, config, results, data_root, shard, threads, dry_run, jobs, retrain)
     from .records import load_records
 
     records = {r["id"]: r for r in load_records(results)}
@@ -537,6 +550,7 @@ def sweep_kc(
     threads: Optional[int] = typer.Option(None, help="torch CPU threads (1 on a machine shared with other jobs)"),
     dry_run: bool = typer.Option(False, "--dry-run", help="print the plan (the networks it trains first, every run) and exit"),
     jobs: Optional[int] = typer.Option(None, min=1, help="worker processes (default: 2 for a CPU job on 2+ cores, else 1)"),
+    retrain: bool = typer.Option(False, "--retrain", help=_RETRAIN_HELP),
 ) -> None:
     """The k/c ablation (Table 1): run the grid, print it with the best cell marked, beside the paper.
 
@@ -545,7 +559,7 @@ def sweep_kc(
     from .experiments.report import kc_grid_text, render
     from .records import load_records
 
-    m, summary = _reproduce(["ablation"], profile, config, results, data_root, shard, threads, dry_run, jobs)
+    m, summary = _reproduce(["ablation"], profile, config, results, data_root, shard, threads, dry_run, jobs, retrain)
     records = {r["id"]: r for r in load_records(results)}
     tab = m.tables["ablation"]
     for v in tab.variants:

@@ -12,7 +12,6 @@ import json
 import numbers
 import platform
 import resource
-import subprocess
 import sys
 import time
 import warnings
@@ -23,14 +22,14 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from . import __version__
 from . import hints as H
 from . import metrics as M
 from .datasets import StereoSample, create_dataset
 from .atomic import require_writable_dir
 from .errors import GStereoError
+from .networks import shipped
 from .pipelines import create_pipeline
-from .records import write_record
+from .records import code_version, write_record
 
 # Defaults per dataset: paper's thresholds and hint protocol (PROTOCOLS.md).
 _KITTI_LIKE = {"kitti12", "kitti15", "kitti-raw", "kitti-velodyne", "sceneflow", "synthetic"}
@@ -123,6 +122,9 @@ class RunConfig:
         cfg.thresholds = [float(t) for t in (cfg.thresholds or default_thresholds(cfg.dataset))]
         if cfg.data_root is not None:
             cfg.data_root = str(Path(cfg.data_root).expanduser().resolve())
+        if cfg.weights is not None and cfg.weights.startswith(shipped.PREFIX):
+            cfg.weights, wid = shipped.resolve(cfg.weights)
+            cfg.weights_id = cfg.weights_id or wid
         if cfg.weights is not None:
             cfg.weights = str(Path(cfg.weights).expanduser().resolve())
         return cfg
@@ -242,18 +244,6 @@ def _max_disp(sample: StereoSample, cfg: RunConfig, dataset: Any) -> int:
     return int(getattr(dataset, "default_max_disp", 192))
 
 
-def _code_version() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent,
-            capture_output=True, text=True, timeout=5,
-        )
-        sha = out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        sha = ""
-    return f"{__version__}+{sha}" if sha else __version__
-
-
 def _peak_rss_mb() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return r / (1024.0 * 1024.0) if sys.platform == "darwin" else r / 1024.0
@@ -299,13 +289,15 @@ def build_pipeline(cfg: RunConfig):
 
 
 def _accepts(model: str, arg: str) -> bool:
-    """Whether pipeline ``model``'s factory names ``arg`` (SGM has no device)."""
+    """Whether pipeline ``model``'s factory takes ``arg``: by name (SGM has no device), or as one of its
+    ``**kwargs`` (the fusion baselines pass them on to their base when it takes them)."""
     import inspect
 
     from .pipelines import PIPELINES, list_pipelines
 
     list_pipelines()  # registers every module
-    return arg in inspect.signature(PIPELINES.get(model)).parameters
+    params = inspect.signature(PIPELINES.get(model)).parameters
+    return arg in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
 
 
 def run_split(
@@ -425,7 +417,7 @@ def run_split(
         "seconds_per_image": float(np.mean([e["seconds"] for e in per_image])),
         "peak_rss_mb": _peak_rss_mb(),
         "convention": dict(M.CONVENTION, thresholds=thresholds),
-        "code_version": _code_version(),
+        "code_version": code_version(),
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "host": {"python": platform.python_version(), "machine": platform.machine(), "device": cfg.device},
     }

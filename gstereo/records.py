@@ -2,16 +2,31 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import re
+import subprocess
 from pathlib import Path
 from typing import Any, Dict, Iterator, List, Optional, Tuple, Union
 
+from . import __version__
 from .atomic import atomic_write_text
 from .errors import GStereoError
 
 PathLike = Union[str, Path]
 _RUN_ID = re.compile(r"[0-9a-f]{12}")  # gstereo.evaluate.run_id
+
+
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """``<version>+<git short sha>`` of the source tree gstereo runs from (the version alone outside git)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent,
+                             capture_output=True, text=True, timeout=5)
+        sha = out.stdout.strip() if out.returncode == 0 else ""
+    except (OSError, subprocess.SubprocessError):
+        sha = ""
+    return f"{__version__}+{sha}" if sha else __version__
 
 
 def write_record(path: PathLike, record: Dict[str, Any]) -> Path:

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from ..errors import GStereoError
+from ..networks import shipped
 from ..metrics import split_key
 from .claims import Claim, parse as parse_claims
 from .config import Config, Key, data_root
@@ -154,6 +155,10 @@ class Matrix:
     name_paths: Dict[str, Dict[str, Tuple[Key, ...]]] = field(default_factory=dict)  # for check_names
     absent: List[Absent] = field(default_factory=list)  # evaluation sets skipped: data absent here
     claims: List[Claim] = field(default_factory=list)  # the paper's claims on these tables (claims.py)
+    shipped: Dict[str, str] = field(default_factory=dict)  # model alias -> shipped weights it may use
+    shipped_trains: Dict[str, str] = field(default_factory=dict)  # model alias -> the training they stand for
+    notes: List[str] = field(default_factory=list)  # what the plan should say (shipped weights not used, ...)
+    retrain: bool = False  # the shipped weights' trainings are run (--retrain)
 
     def select(self, names: Sequence[str]) -> List[str]:
         """Run ids of the named tables / figures (``all``: everything), in matrix order."""
@@ -252,8 +257,13 @@ def _subst(obj: Any, mapping: Dict[str, str]) -> Any:
 
 
 class _Expander:
-    def __init__(self, cfg: Config, profile: str, results_dir: Path, root: str):
+    def __init__(self, cfg: Config, profile: str, results_dir: Path, root: str, retrain: bool = False):
         self.cfg, self.profile, self.results_dir, self.root = cfg, profile, Path(results_dir), root
+        self.retrain = retrain
+        self.shipped: Dict[str, str] = dict(cfg.data.get("shipped") or {})
+        self.shipped_trains: Dict[str, str] = {}
+        self.weight_ids: Dict[str, str] = {}  # model alias -> weights id of its shipped weights
+        self.notes: List[str] = []
         self.spec_paths: Dict[str, Tuple[Key, ...]] = {}  # dataset name -> first YAML entry using it
         self.pipeline_paths: Dict[str, Tuple[Key, ...]] = {}  # pipeline name -> first YAML entry
         d = cfg.data
@@ -374,14 +384,35 @@ class _Expander:
         if spec.get("weights"):
             out = (pipeline, ekw, self.subst(str(spec["weights"])), None)
         elif spec.get("train"):
-            t = self._train(mp + ("train",), alias, net, pipeline, kwargs, spec["train"])
-            out = (pipeline, ekw, t.checkpoint, t.id)
+            t = self._train(mp + ("train",), alias, net, pipeline, kwargs, spec["train"], register=False)
+            name = self._shipped(alias, t)
+            if name is not None:
+                self.weight_ids[alias] = shipped.weights_id(name)
+                out = (pipeline, ekw, str(shipped.path(name)), None)
+            else:
+                self.trains.setdefault(t.id, t)
+                out = (pipeline, ekw, t.checkpoint, t.id)
         else:
             out = (pipeline, ekw, None, None)
         self._model_cache[alias] = out
         return out
 
-    def _train(self, path, alias, net, pipeline, kwargs, t: Any) -> Train:
+    def _shipped(self, alias: str, t: Train) -> Optional[str]:
+        """The shipped weights that stand for training ``t`` of ``alias`` (None: train it)."""
+        name = self.shipped.get(alias)
+        if name is None:
+            return None
+        self.shipped_trains[alias] = t.id
+        if self.retrain:
+            return None
+        made = shipped.manifest().get(name, {}).get("train_id")
+        if made != t.id:
+            why = "none are installed" if made is None else f"they were made by another training ({made}; the recipe changed?)"
+            self.notes.append(f"{alias}: trained here, not taken from shipped weights {name}: {why}")
+            return None
+        return name
+
+    def _train(self, path, alias, net, pipeline, kwargs, t: Any, register: bool = True) -> Train:
         self._check_keys(path, self._mapping(path, t), TRAIN_KEYS, "a training")
         ds = self.train_spec(path + ("dataset",), self._need(path, t, "dataset"))
         rname = self._need(path, t, "recipe")
@@ -414,13 +445,14 @@ class _Expander:
         if "device" in self.defaults:
             conf.setdefault("device", self.defaults["device"])
         hashed = {k: v for k, v in conf.items() if k not in _TRAIN_NOT_HASHED}
-        hashed["init"] = f"train:{needs}" if needs else init
+        hashed["init"] = f"train:{needs}" if needs else (self.weight_ids.get(t["init"]) if init else None) or init
         tid = stable_hash(hashed)
         conf["out"] = str(self.results_dir / "checkpoints" / tid)
         conf["init"] = init
         conf["resume"] = True
         job = Train(tid, alias, conf, needs)
-        self.trains.setdefault(tid, job)
+        if register:
+            self.trains.setdefault(tid, job)
         return job
 
     # ------------------------------------------------------------------ runs
@@ -432,7 +464,7 @@ class _Expander:
                      "scenes": spec.get("scenes"), "dataset_kwargs": dict(spec.get("kwargs") or {})})
         conf.update({k: spec[k] for k in SPEC_RUN_KEYS if k in spec})
         conf.update({"model": pipeline, "model_kwargs": kwargs, "weights": weights, "guide": guide,
-                     "weights_id": f"train:{needs}" if needs else None})
+                     "weights_id": f"train:{needs}" if needs else self.weight_ids.get(alias)})
         if fusion is not None:
             # the fusion baseline wraps the (unguided) network and takes the hints itself
             fkw = {k: v for k, v in fusion.items() if k not in ("name", "requires")}
@@ -567,15 +599,18 @@ def expand(
     profile: str = "base",
     results_dir: Path = Path("results"),
     data_root_override: Optional[str] = None,
+    retrain: bool = False,
 ) -> Matrix:
-    """Every table and figure of ``cfg`` (already merged with its profile) as runs and trainings."""
-    ex = _Expander(cfg, profile, results_dir, data_root(cfg, data_root_override))
+    """Every table and figure of ``cfg`` (already merged with its profile) as runs and trainings;
+    ``retrain``: train the models that ``shipped:`` would take from the package's weights."""
+    ex = _Expander(cfg, profile, results_dir, data_root(cfg, data_root_override), retrain)
     tables_raw = ex._mapping(("tables",), cfg.data.get("tables") or {})
     tables = {n: ex.table(n, t) for n, t in tables_raw.items()}
     figs_raw = ex._mapping(("figures",), cfg.data.get("figures") or {})
     figures = {n: ex.figure(n, f) for n, f in figs_raw.items()}
     return Matrix(profile, cfg.path, Path(results_dir), tables, figures, ex.runs, ex.trains,
-                  {"dataset": ex.spec_paths, "model": ex.pipeline_paths}, list(ex.absent), parse_claims(cfg, tables))
+                  {"dataset": ex.spec_paths, "model": ex.pipeline_paths}, list(ex.absent), parse_claims(cfg, tables),
+                  ex.shipped, ex.shipped_trains, ex.notes, retrain)
 
 
 def check_names(cfg: Config, matrix: Matrix) -> None:
@@ -603,6 +638,7 @@ def load_matrix(
     results_dir: Path = Path("results"),
     data_root_override: Optional[str] = None,
     check: bool = False,
+    retrain: bool = False,
 ) -> Matrix:
     """Load experiments.yaml (``config`` or the default), apply ``profile``, expand; ``check`` also
     verifies that every dataset and pipeline name is registered. A ``data_root_override`` (``--data-root``)
@@ -615,7 +651,7 @@ def load_matrix(
 
     raw = load_config(config)
     cfg, name = with_profile(raw, profile)
-    m = expand(cfg, name, Path(results_dir), data_root_override)
+    m = expand(cfg, name, Path(results_dir), data_root_override, retrain)
     if check:
         check_names(cfg, m)
     return m

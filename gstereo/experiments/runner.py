@@ -213,6 +213,19 @@ def _train(job: Train, train_fn: TrainFn, out: Summary, log: Callable[[str], Non
     out.trained.append(job.id)
 
 
+def training_seconds(matrix: Matrix, train_ids: Sequence[str]) -> float:
+    """Seconds the finished trainings among ``train_ids`` took (their ``done.json``)."""
+    total = 0.0
+    for tid in train_ids:
+        done = Path(matrix.trains[tid].config["out"]) / DONE if tid in matrix.trains else None
+        if done is not None and done.is_file():
+            try:
+                total += float(json.loads(done.read_text(encoding="utf-8")).get("seconds") or 0.0)
+            except (OSError, ValueError):
+                pass
+    return total
+
+
 def train_length(config: Dict[str, Any]) -> str:
     """``"steps 250"`` / ``"epochs 300"``: the training's length (its own, else its recipe's)."""
     from ..training.recipes import get_recipe
@@ -243,6 +256,25 @@ def absent_report(matrix: Matrix, run_ids: Sequence[str]) -> Tuple[List[str], Di
     return lines, missing
 
 
+def shipped_report(matrix: Matrix) -> List[str]:
+    """What the matrix takes from the package's shipped weights, what it trains in their place and why,
+    and what ``--retrain`` costs (the manifest's seconds of the trainings that made them)."""
+    from ..networks import shipped
+
+    made = shipped.manifest()
+    used = [a for a in matrix.shipped if matrix.shipped_trains.get(a) not in matrix.trains]
+    secs = sum(made[matrix.shipped[a]].get("seconds") or 0 for a in matrix.shipped if matrix.shipped[a] in made)
+    cost = f"about {secs / 60:.0f} min of training on the machine that made them" if secs else "their full recipes"
+    out = list(matrix.notes)
+    if used:
+        out.append(f"starts from {len(used)} shipped pretrained network(s) ({', '.join(used)}; gstereo/networks/weights); "
+                   f"`--retrain` trains them from scratch instead: {cost}")
+    retrained = [a for a in matrix.shipped if matrix.shipped_trains.get(a) in matrix.trains]
+    if retrained and matrix.retrain:
+        out.append(f"retrains {len(retrained)} shipped network(s) from scratch ({', '.join(retrained)}): {cost}")
+    return out
+
+
 def plan(matrix: Matrix, tables: Sequence[str] = ("all",), shard: Tuple[int, int] = (0, 1)) -> List[str]:
     """The job without running it: every training (dependencies first) and every run of this shard,
     with its inputs, whether each exists here, and whether it is already done."""
@@ -252,6 +284,7 @@ def plan(matrix: Matrix, tables: Sequence[str] = ("all",), shard: Tuple[int, int
     lines = [f"profile {matrix.profile}: {len(ids)} runs and {len(trains)} trainings in {', '.join(tables)} "
              f"(shard {shard[0]}/{shard[1]}), results in {matrix.results_dir}"]
     lines += [f"  skipped {a.owner}, variant {a.variant} ({a.label}): {a.path} not found" for a in matrix.absent]
+    lines += [f"  {line}" for line in shipped_report(matrix)]
     lines.append("trainings (dependencies first):")
     for i, tid in enumerate(trains, 1):
         t, c = matrix.trains[tid], matrix.trains[tid].config
@@ -301,7 +334,7 @@ def reproduce(
     log(f"profile {matrix.profile}: {len(ids)} runs in {', '.join(tables)}; shard {shard[0]}/{shard[1]} has "
         f"{len(mine)} runs ({sum(record_done(matrix.results_dir, r) for r in mine)} done) and {len(trains)} "
         f"trainings ({sum(train_done(matrix.trains[t]) for t in trains)} done)")
-    for line in lines:
+    for line in lines + shipped_report(matrix):
         log(line)
     pending = [matrix.trains[t] for t in trains if not train_done(matrix.trains[t])]
     if pending:

@@ -106,6 +106,7 @@ def build() -> Type[BaseModel]:
         "data_root": Str, "mono_dir": Str, "defaults": Run, "learned_nets": List[str], "networks": Dict[str, Network],
         "datasets": Dict[str, Union[Spec, List[Spec]]], "recipes": Dict[str, Recipe], "models": Dict[str, Model],
         "tables": Dict[str, Table], "figures": Dict[str, Figure], "claims": List[Claim],
+        "shipped": Dict[str, str],
     }
     Profile = _section("Profile", list(sections), sections)
     top = dict(sections, version=int, default_profile=Str, include=Str, profiles=Dict[str, Profile])

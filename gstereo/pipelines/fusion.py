@@ -41,18 +41,19 @@ def _label(base: str) -> str:
     return _LABELS.get(base, base)
 
 
+_OFFERED = ("device", "search_range")  # what the runner offers every factory that takes **kwargs
+
+
 def _for_base(base: str, kw: Dict[str, Any]) -> Dict[str, Any]:
-    """``kw`` without ``device`` unless the base's factory names it (the runner offers ``device`` to
-    every pipeline whose factory takes ``**kwargs``, as the fusion factories do)."""
+    """``kw`` without the runner's offers (:data:`_OFFERED`: the run's device and search range) that
+    the base's factory does not name: a fused PSMNet searches the run's range, as PSMNet alone does."""
     import inspect
 
     from . import PIPELINES, list_pipelines
 
     list_pipelines()
     params = inspect.signature(PIPELINES.get(base)).parameters
-    if "device" in kw and "device" not in params:
-        kw.pop("device")
-    return kw
+    return {k: v for k, v in kw.items() if k not in _OFFERED or k in params}
 
 
 class _Fusion(Pipeline):

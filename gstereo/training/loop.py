@@ -26,7 +26,9 @@ from torch.utils.data import DataLoader
 
 from .. import __version__
 from ..errors import GStereoError
+from ..networks import shipped
 from ..networks.checkpoints import load_checkpoint, load_state, save_checkpoint
+from ..records import code_version
 from ..precision import bf16_native
 from . import distributed as D
 from .data import ResumableSampler, TrainPairs, default_density
@@ -37,6 +39,7 @@ from .recipes import Recipe, get_recipe
 GUIDES = ("none", "train")
 CHECKPOINT = "checkpoint.pt"
 PLAIN_LINE_S = 30.0  # off a terminal, a progress line at least this often
+FIRST_STEPS = 10  # the loss of each of the first steps is kept in the checkpoint (a reproducibility check)
 # on_step(step, total_steps, loss, epe px, pairs/s): a caller's progress display (the experiment runner)
 StepFn = Callable[[int, int, float, float, float], None]
 # Keys of TrainConfig that must match to resume a run (the rest may change: length, time cap...).
@@ -225,6 +228,7 @@ class Trainer:
         self.skipped = 0  # batches without valid GT, over the whole run
         self.seconds = 0.0
         self.history: List[Dict[str, float]] = []
+        self.first_losses: List[float] = []  # the loss of each of the first FIRST_STEPS steps
         self.metrics: Dict[str, float] = {}
         if self.ckpt_path.exists():
             if not cfg.resume:
@@ -256,7 +260,7 @@ class Trainer:
         return torch.bfloat16
 
     def _load_init(self, path: str) -> None:
-        self.init_info = load_checkpoint(self.net, path)
+        self.init_info = load_checkpoint(self.net, shipped.resolve(path)[0])
 
     def _resume(self) -> None:
         st = load_state(self.ckpt_path)
@@ -276,6 +280,7 @@ class Trainer:
         self.seconds = st["metrics"].get("seconds", 0.0)
         self.skipped = int(st["metrics"].get("skipped_batches", 0))
         self.history = list(st["metrics"].get("history", []))
+        self.first_losses = list(st["metrics"].get("first_losses", []))
         self.metrics = dict(st["metrics"])
         _set_rng_state(st["rng"])
 
@@ -353,6 +358,8 @@ class Trainer:
                         loss, err = out
                         window.append((loss, err))
                         self.step += 1
+                        if self.step <= FIRST_STEPS:
+                            self.first_losses.append(loss)
                         now = time.monotonic()
                         rate = (self.step - start) * self.batch * self.info.world_size / max(now - t0, 1e-9)
                         bar.update(self.step, loss, err, rate)
@@ -406,6 +413,7 @@ class Trainer:
                 "pairs_per_s": self.step * self.batch * self.info.world_size / seconds if seconds > 0 else None,
                 "skipped_batches": self.skipped,
                 "history": self.history,
+                "first_losses": self.first_losses,
             }
             state = {
                 "model_name": self.cfg.model,
@@ -427,7 +435,7 @@ class Trainer:
                 "scheduler": self.sched.state_dict(),
                 "scaler": self.scaler.state_dict(),
                 "rng": _rng_state(),
-                "gstereo_version": __version__, "torch_version": str(torch.__version__),
+                "gstereo_version": __version__, "code_version": code_version(), "torch_version": str(torch.__version__),
                 "saved_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             }
             save_checkpoint(self.ckpt_path, self.net, self.opt, **state)

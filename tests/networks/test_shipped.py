@@ -1,0 +1,125 @@
+"""Shipped weights: made by the matrix's own training, used in its place, refused when stale, reproducible."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import pytest
+import torch
+
+from gstereo.errors import GStereoError
+from gstereo.networks import shipped
+
+
+def _config(tmp_path, steps: int = 3):
+    """psmnet-tiny pretrained (shipped as tiny-src) and fine-tuned from it, evaluated on 2 tiny pairs."""
+    p = tmp_path / "tiny.yaml"
+    p.write_text(textwrap.dedent(f"""\
+        default_profile: null
+        learned_nets: [psmnet]
+        networks: {{psmnet: {{pipeline: psmnet-tiny, kwargs: {{maxdisp: 16}}}}}}
+        defaults: {{k: 10, c: 1, density: 0.1, hints: gt, max_disp: 16, seed: 0}}
+        datasets:
+          src: {{dataset: synthetic, split: train, kwargs: {{n: 4, height: 32, width: 64, max_disp: 16, seed: 1}}}}
+          tgt: {{dataset: synthetic, split: train, kwargs: {{domain: target, n: 4, height: 32, width: 64, max_disp: 16, seed: 2}}}}
+          ev: {{dataset: synthetic, split: test, thresholds: [1, 2], kwargs: {{n: 2, height: 32, width: 64, max_disp: 16, seed: 3}}}}
+        recipes:
+          pre: {{recipe: cpu-tiny, steps: {steps}, batch_size: 2, crop: [32, 64], amp: false}}
+          ft: {{recipe: cpu-tiny-ft, steps: 2, batch_size: 2, crop: [32, 64], amp: false}}
+        models:
+          psmnet: {{net: psmnet, train: {{dataset: src, guide: none, recipe: pre}}}}
+          psmnet-ft: {{net: psmnet, train: {{dataset: tgt, guide: none, init: psmnet, recipe: ft}}}}
+        shipped: {{psmnet: tiny-src}}
+        tables:
+          t:
+            eval: ev
+            columns: [bad1, avg]
+            blocks:
+              - rows: [{{name: PSMNet, model: psmnet}}, {{name: PSMNet-ft, model: psmnet-ft}}]
+        """))
+    return p
+
+
+def _gstereo(*args, env=None, cwd=None):
+    return subprocess.run(["gstereo", *args], capture_output=True, text=True, env=env, cwd=cwd)
+
+
+@pytest.mark.slow
+def test_retrain_export_and_use(tmp_path, monkeypatch):
+    cfg, weights = _config(tmp_path), tmp_path / "weights"
+    r1, r2 = tmp_path / "r1", tmp_path / "r2"
+    env = dict(__import__("os").environ, GSTEREO_SHIPPED_DIR=str(weights))
+    # no weights shipped yet: the plan says the model is trained here, and why
+    p = _gstereo("reproduce", "--config", str(cfg), "--results", str(r2), "--dry-run", env=env)
+    assert p.returncode == 0 and "psmnet: trained here, not taken from shipped weights tiny-src: none are installed" in p.stdout
+    p = _gstereo("reproduce", "--config", str(cfg), "--results", str(r1), "--retrain", "--jobs", "1", env=env)
+    assert p.returncode == 0, p.stderr
+    assert "the trainings of the 1 shipped networks took" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "gstereo.networks.shipped", "--config", str(cfg), "--results", str(r1),
+                        "--out", str(weights)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    man = json.loads((weights / "manifest.json").read_text())["weights"]["tiny-src"]
+    assert man["steps"] == 3 and len(man["first_losses"]) == 3 and man["train_command"].startswith("gstereo train --model psmnet-tiny")
+    assert man["recipe"]["name"] == "cpu-tiny" and man["seed"] == 0 and man["code_version"]
+    sd = torch.load(weights / man["file"], weights_only=True)["state_dict"]
+    assert all(v.dtype == torch.float16 for v in sd.values() if v.is_floating_point())
+    # with the weights installed, the matrix takes them instead of training: one training (the fine-tune) left
+    p = _gstereo("reproduce", "--config", str(cfg), "--results", str(r2), "--dry-run", env=env)
+    assert p.returncode == 0 and "starts from 1 shipped pretrained network(s) (psmnet;" in p.stdout
+    assert "trainings (dependencies first):\n  [1/1]" in p.stdout and "init " in p.stdout
+    p = _gstereo("reproduce", "--config", str(cfg), "--results", str(r2), "--jobs", "1", env=env)
+    assert p.returncode == 0, p.stderr
+    recs = [json.loads(f.read_text()) for f in r2.glob("*.json")]
+    base = next(r for r in recs if r["config"]["weights_id"] and r["config"]["weights_id"].startswith("shipped:"))
+    assert base["config"]["weights_id"] == f"shipped:tiny-src@{man['sha256'][:12]}"
+    assert base["pipeline"]["weights_sha256"] == man["sha256"]
+    # another recipe: the shipped weights no longer stand for the training, which runs again
+    p = _gstereo("reproduce", "--config", str(_config(tmp_path, steps=4)), "--results", str(r2), "--dry-run", env=env)
+    assert "psmnet: trained here, not taken from shipped weights tiny-src: they were made by another training" in p.stdout
+
+
+def test_resolve_and_errors(tmp_path, monkeypatch):
+    assert shipped.resolve("/some/file.pt") == ("/some/file.pt", None)
+    monkeypatch.setenv(shipped.ENV, str(tmp_path))
+    with pytest.raises(GStereoError, match="no shipped weights 'x'; shipped: none"):
+        shipped.resolve("shipped:x")
+    (tmp_path / "manifest.json").write_text(json.dumps({"weights": {"tiny-src": {"file": "tiny-src.pt", "sha256": "ab" * 32}}}))
+    shipped._manifest.cache_clear()
+    with pytest.raises(GStereoError, match=r"no shipped weights 'tiny-sr' \(did you mean 'tiny-src'\?\)"):
+        shipped.resolve("shipped:tiny-sr")
+    with pytest.raises(GStereoError, match="is missing from this installation"):
+        shipped.resolve("shipped:tiny-src")
+    (tmp_path / "tiny-src.pt").write_bytes(b"")
+    assert shipped.resolve("shipped:tiny-src") == (str(tmp_path / "tiny-src.pt"), "shipped:tiny-src@" + "ab" * 6)
+    shipped._manifest.cache_clear()
+
+
+PACKAGED = shipped.manifest(shipped.WEIGHTS_DIR)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(PACKAGED))
+def test_packaged_weights_reproduce_their_first_steps(tmp_path, name):
+    """Each shipped file: its sha256, its training id in the packaged cpu profile, and the losses of its
+    first steps when its recipe runs again here."""
+    from gstereo.experiments import load_matrix
+    from gstereo.networks.checkpoints import sha256_file
+    from gstereo.training.loop import TrainConfig, Trainer
+
+    e = PACKAGED[name]
+    assert sha256_file(shipped.WEIGHTS_DIR / e["file"]) == e["sha256"]
+    m = load_matrix(None, "cpu", tmp_path / "r", str(tmp_path), retrain=True)
+    assert m.shipped_trains[e["model"]] == e["train_id"], "the cpu profile no longer trains what was shipped"
+    n = len(e["first_losses"])
+    cfg = dict(e["train_config"], steps=n, out=str(tmp_path / "t"), resume=False, save_every=0, progress=False, threads=1)
+    trainer = Trainer(TrainConfig(**cfg))
+    trainer.fit()
+    assert trainer.first_losses == pytest.approx(e["first_losses"], rel=2e-3)
+
+
+def test_packaged_weights_fit_size_budget():
+    files = [shipped.WEIGHTS_DIR / e["file"] for e in PACKAGED.values()]
+    assert sum(f.stat().st_size for f in files) < 25 << 20
