@@ -9,6 +9,8 @@ import subprocess
 from pathlib import Path
 from typing import Any, Dict, Iterator, List, Optional, Tuple, Union
 
+from pydantic import BaseModel, ConfigDict, ValidationError
+
 from . import __version__
 from .atomic import atomic_write_text
 from .errors import GStereoError
@@ -38,8 +40,38 @@ def read_record(path: PathLike) -> Dict[str, Any]:
     try:
         with open(path, encoding="utf-8") as f:
             return json.load(f)
-    except (OSError, json.JSONDecodeError) as e:
+    except (OSError, ValueError) as e:  # ValueError: JSON errors and bytes that are not UTF-8
         raise GStereoError(f"cannot read run record {path}: {e}") from None
+
+
+Number = Optional[float]
+Metrics = Dict[str, Number]
+
+
+class RecordShape(BaseModel):
+    """What readers of a run record rely on (:func:`check_record`); other keys are free."""
+
+    model_config = ConfigDict(extra="allow")
+    id: str
+    config: Dict[str, Any]
+    metrics: Metrics
+    regions: Optional[Dict[str, Metrics]] = None
+    pooled: Optional[Dict[str, Metrics]] = None
+    dataset: Optional[Dict[str, Any]] = None
+    per_image: Optional[List[Dict[str, Any]]] = None
+    hint_density: Optional[Dict[str, Number]] = None
+    pipeline: Optional[Dict[str, Any]] = None
+
+
+def check_record(rec: Any) -> Optional[str]:
+    """None when ``rec`` has the shape of a run record, else what is wrong (one line)."""
+    try:
+        RecordShape.model_validate(rec)
+    except ValidationError as e:
+        err = e.errors(include_url=False)[0]
+        where = ".".join(str(x) for x in err["loc"]) or "the record"
+        return f"{where}: {err['msg']}"
+    return None
 
 
 def iter_records(results_dir: PathLike, damaged: Optional[List[Tuple[str, str]]] = None) -> Iterator[Dict[str, Any]]:
@@ -60,11 +92,17 @@ def iter_records(results_dir: PathLike, damaged: Optional[List[Tuple[str, str]]]
             if damaged is not None:
                 damaged.append((str(p), str(e).split(f"{p}: ", 1)[-1]))
             continue
-        if isinstance(rec, dict) and "id" in rec and "metrics" in rec:
-            rec.setdefault("_path", str(p))
-            yield rec
-        elif damaged is not None and _RUN_ID.fullmatch(p.stem):
-            damaged.append((str(p), "not a whole run record (no id or metrics)"))
+        if not (isinstance(rec, dict) and "id" in rec and "metrics" in rec):
+            if damaged is not None and _RUN_ID.fullmatch(p.stem):
+                damaged.append((str(p), "not a whole run record (no id or metrics)"))
+            continue
+        why = check_record(rec)
+        if why is not None:
+            if damaged is not None:
+                damaged.append((str(p), f"not a run record: {why}"))
+            continue
+        rec.setdefault("_path", str(p))
+        yield rec
 
 
 def load_records(results_dir: PathLike, damaged: Optional[List[Tuple[str, str]]] = None) -> List[Dict[str, Any]]:

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from ..errors import GStereoError
-from ..records import atomic_write_text, read_record
+from ..records import atomic_write_text, check_record, read_record
 from .matrix import Matrix, Train
 from .progress import JobProgress
 
@@ -85,9 +85,10 @@ def record_done(results_dir: Path, rid: str) -> bool:
     if not p.is_file():
         return False
     try:
-        return read_record(p).get("id") == rid
+        rec = read_record(p)
     except GStereoError:
         return False  # a foreign or damaged file: run again (the new record replaces it atomically)
+    return isinstance(rec, dict) and rec.get("id") == rid and check_record(rec) is None
 
 
 def train_done(job: Train) -> bool:
