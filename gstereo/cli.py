@@ -66,7 +66,10 @@ def main() -> None:
 
     from .errors import EXIT_INTERRUPTED
 
+    from . import interrupt
+
     warnings.showwarning = _warning
+    interrupt.install()  # SIGTERM (SLURM's time limit, scancel) is Ctrl-C: work is saved, exit 130
     try:
         rv = app(standalone_mode=False)
         code = rv if isinstance(rv, int) and not isinstance(rv, bool) else 0
@@ -355,7 +358,7 @@ def train(
     seed: int = typer.Option(0),
     device: str = typer.Option("cpu", help="cpu | cuda"),
     amp: Optional[bool] = typer.Option(None, "--amp/--no-amp", help="mixed precision (bf16 autocast; default: the recipe's)"),
-    resume: bool = typer.Option(False, help="continue <out>/checkpoint.pt if it exists"),
+    resume: bool = typer.Option(True, "--resume/--no-resume", help="continue <out>/checkpoint.pt if it exists (an interrupted run: the same command resumes it); --no-resume refuses an existing one"),
     workers: int = typer.Option(0, help="DataLoader worker processes"),
     save_every: int = typer.Option(100, help="steps between checkpoints (0: only at the end)"),
     threads: Optional[int] = typer.Option(None, help="torch CPU threads"),

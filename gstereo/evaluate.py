@@ -23,6 +23,7 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 import numpy as np
 
 from . import hints as H
+from . import interrupt
 from . import metrics as M
 from .datasets import StereoSample, create_dataset
 from .atomic import require_writable_dir
@@ -289,15 +290,13 @@ def build_pipeline(cfg: RunConfig):
 
 
 def _accepts(model: str, arg: str) -> bool:
-    """Whether pipeline ``model``'s factory takes ``arg``: by name (SGM has no device), or as one of its
-    ``**kwargs`` (the fusion baselines pass them on to their base when it takes them)."""
+    """Whether pipeline ``model``'s factory names ``arg`` (SGM has no device)."""
     import inspect
 
     from .pipelines import PIPELINES, list_pipelines
 
     list_pipelines()  # registers every module
-    params = inspect.signature(PIPELINES.get(model)).parameters
-    return arg in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    return arg in inspect.signature(PIPELINES.get(model)).parameters
 
 
 def run_split(
@@ -363,7 +362,8 @@ def run_split(
                 pipeline.prepare(sample)
                 chunk.append((sample, *make_hints(sample, cfg), md))
             t0 = time.perf_counter()
-            preds = predict(chunk)
+            with interrupt.critical():  # Ctrl-C / SIGTERM wait for the pair: never inside a compiled kernel
+                preds = predict(chunk)
             dt = (time.perf_counter() - t0) / len(chunk)
             for (sample, g, m, _), pred in zip(chunk, preds):
                 if pred.shape != sample.disp.shape:

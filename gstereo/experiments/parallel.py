@@ -20,6 +20,7 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
+from .. import interrupt
 from ..errors import GStereoError
 from .matrix import Matrix
 from .progress import JobProgress
@@ -48,7 +49,7 @@ def _interrupt_once(signum: int, frame: Any) -> None:
     global _INTERRUPTED
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _INTERRUPTED = True
-    raise KeyboardInterrupt
+    interrupt.request()  # at once, or when the step / kernel under way is done
 
 
 def _orphan_watch(parent: int) -> None:

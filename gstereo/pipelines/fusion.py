@@ -41,19 +41,20 @@ def _label(base: str) -> str:
     return _LABELS.get(base, base)
 
 
-_OFFERED = ("device", "search_range")  # what the runner offers every factory that takes **kwargs
+_OFFERED = ("device", "search_range")  # what the runner gives a pipeline whose factory names it
 
 
 def _for_base(base: str, kw: Dict[str, Any]) -> Dict[str, Any]:
     """``kw`` without the runner's offers (:data:`_OFFERED`: the run's device and search range) that
-    the base's factory does not name: a fused PSMNet searches the run's range, as PSMNet alone does."""
+    the base's factory does not name, or that are None: a fused PSMNet searches the run's range, as
+    PSMNet alone does."""
     import inspect
 
     from . import PIPELINES, list_pipelines
 
     list_pipelines()
     params = inspect.signature(PIPELINES.get(base)).parameters
-    return {k: v for k, v in kw.items() if k not in _OFFERED or k in params}
+    return {k: v for k, v in kw.items() if k not in _OFFERED or (k in params and v is not None)}
 
 
 class _Fusion(Pipeline):
@@ -188,13 +189,16 @@ class MartinsFusion(_Fusion):
 
 
 @PIPELINES.register("marin")
-def marin(base: str = "sgm", guide_base: bool = False, **base_kwargs: Any) -> MarinFusion:
+def marin(base: str = "sgm", guide_base: bool = False, device: Optional[str] = None, search_range: Optional[int] = None,
+          **base_kwargs: Any) -> MarinFusion:
     """Marin et al. ECCV 2016 as ideal fusion: base stereo with hinted pixels set to the hints."""
-    return MarinFusion(base, guide_base, base_kwargs)
+    return MarinFusion(base, guide_base, dict(base_kwargs, device=device, search_range=search_range))
 
 
 @PIPELINES.register("martins")
 def martins(mono_dir: Optional[str] = None, base: str = "sgm", mono_kind: str = "disparity", align: str = "hints",
-            sigma: float = 1.0, min_fit: int = 20, guide_base: bool = False, **base_kwargs: Any) -> MartinsFusion:
+            sigma: float = 1.0, min_fit: int = 20, guide_base: bool = False, device: Optional[str] = None,
+            search_range: Optional[int] = None, **base_kwargs: Any) -> MartinsFusion:
     """Martins et al. ICRA 2018: LR-confidence-weighted fusion of base stereo and a monocular map (mono_dir)."""
-    return MartinsFusion(mono_dir, base, mono_kind, align, sigma, min_fit, guide_base, base_kwargs)
+    return MartinsFusion(mono_dir, base, mono_kind, align, sigma, min_fit, guide_base,
+                         dict(base_kwargs, device=device, search_range=search_range))

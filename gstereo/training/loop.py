@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from .. import __version__
+from .. import __version__, interrupt
 from ..errors import GStereoError
 from ..networks import shipped
 from ..networks.checkpoints import load_checkpoint, load_state, save_checkpoint
@@ -232,7 +232,7 @@ class Trainer:
         self.metrics: Dict[str, float] = {}
         if self.ckpt_path.exists():
             if not cfg.resume:
-                raise GStereoError(f"{self.ckpt_path} exists: pass --resume to continue it, or another --out")
+                raise GStereoError(f"{self.ckpt_path} exists: leave out --no-resume to continue it, or give another --out")
             self._resume()
 
     # -- setup helpers -------------------------------------------------------------------------
@@ -341,10 +341,15 @@ class Trainer:
                                         num_workers=self.cfg.num_workers,
                                         pin_memory=self.info.device.type == "cuda")
                     for batch in loader:
-                        out = self.train_step(batch)
-                        self.pos += 1
-                        if self.pos >= self.steps_per_epoch:
-                            self.epoch, self.pos = self.epoch + 1, 0
+                        with interrupt.critical():  # an interrupt lands between steps: the state saved is one step's end
+                            out = self.train_step(batch)
+                            self.pos += 1
+                            if self.pos >= self.steps_per_epoch:
+                                self.epoch, self.pos = self.epoch + 1, 0
+                            if out is not None:
+                                self.step += 1
+                                if self.step <= FIRST_STEPS:
+                                    self.first_losses.append(out[0])
                         if out is None:
                             self.skipped += 1
                             empty_run += 1
@@ -357,9 +362,6 @@ class Trainer:
                         empty_run = 0
                         loss, err = out
                         window.append((loss, err))
-                        self.step += 1
-                        if self.step <= FIRST_STEPS:
-                            self.first_losses.append(loss)
                         now = time.monotonic()
                         rate = (self.step - start) * self.batch * self.info.world_size / max(now - t0, 1e-9)
                         bar.update(self.step, loss, err, rate)

@@ -1,0 +1,51 @@
+"""Ctrl-C and SIGTERM as one interrupt, raised only at safe points.
+
+SLURM sends SIGTERM before it kills a job (time limit, preemption); every command treats it as Ctrl-C:
+finished work is saved and the process exits 130. An interrupt that arrives inside :func:`critical`
+(a training step, a compiled SGM kernel) is held until the section ends, so a step is either done
+and counted or not started, and no exception lands inside numba-compiled code.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from typing import Any, Iterator
+
+_DEPTH = 0
+_PENDING = False
+
+
+def request() -> None:
+    """Interrupt now (KeyboardInterrupt), or when the current :func:`critical` section ends."""
+    global _PENDING
+    if _DEPTH > 0:
+        _PENDING = True
+        return
+    raise KeyboardInterrupt
+
+
+def _handler(signum: int, frame: Any) -> None:
+    request()
+
+
+def install() -> None:
+    """SIGINT and SIGTERM raise KeyboardInterrupt at the next safe point (main thread only)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _handler)
+        signal.signal(signal.SIGTERM, _handler)
+
+
+@contextlib.contextmanager
+def critical() -> Iterator[None]:
+    """A section no interrupt cuts: one that arrives meanwhile is raised when it ends."""
+    global _DEPTH, _PENDING
+    _DEPTH += 1
+    try:
+        yield
+    finally:
+        _DEPTH -= 1
+        if _DEPTH == 0 and _PENDING:
+            _PENDING = False
+            raise KeyboardInterrupt
