@@ -39,7 +39,7 @@ SPLITS = {"train": 0, "test": 1}
 _SPLIT_ALIASES = {"training": "train", "testing": "test"}
 FOCAL_PER_WIDTH = 0.8  # invented camera: focal = 0.8 * width px
 BASELINE_M = 0.2  # invented baseline, metres: depth = focal * baseline / disparity
-CACHE_BYTES = 256 << 20  # rendered pairs kept per process: a reproduction's runs re-read the same pairs
+CACHE_BYTES = 512 << 20  # rendered pairs kept per process: a reproduction's runs and trainings re-read the same pairs
 
 Field = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (X, Y) float32 HxW -> HxW (or HxWx3)
 

@@ -557,24 +557,36 @@ profiles:
       # that each run searches its own max_disp (192 on KITTI): PSMNet's weights do not depend on it
       psmnet: {pipeline: psmnet-tiny, kwargs: {guide_mode: nearest, maxdisp: 48}, eval_kwargs: {amp: true, maxdisp: null}}
       raft: {pipeline: raft-stereo-tiny, kwargs: {guide_mode: nearest}}
+    # The source-domain pretrainings stand for the paper's SceneFlow checkpoints and ship with the package
+    # (gstereo/networks/weights: float16, with the command, recipe, seed and code version that made them),
+    # so that the main job starts from pretrained networks as the paper's rows do; it trains only the
+    # fine-tunes. `gstereo reproduce --profile cpu --retrain` trains them again from the `sceneflow` recipe
+    # (about 80 min on 2 cores); a recipe changed here no longer matches them, and they are trained instead.
+    shipped:
+      iresnet: iresnet-tiny-source
+      iresnet-gd-tr: iresnet-tiny-source-gd-tr
+      iresnet-gd-tr-avg: iresnet-tiny-source-gd-tr-avg
+      psmnet: psmnet-tiny-source
+      psmnet-gd-tr: psmnet-tiny-source-gd-tr
+      psmnet-gd-tr-avg: psmnet-tiny-source-gd-tr-avg
     # fixed step counts, no time cap: a resumed or sharded reproduction trains the same weights.
-    # Batch 3 (the paper's PSMNet batch), crops 128x256. Budget on 2 cores without native bf16 (float32,
-    # see gstereo/precision.py; 2 worker processes of 1 thread): tiny PSMNet ~0.6 s/step, tiny iResNet
-    # ~0.65 s/step, tiny RAFT ~0.8 s/step.
+    # Batch 3 (the paper's PSMNet batch), crops 128x256, float32 on CPUs without native bf16
+    # (gstereo/precision.py). A guided network and the baseline it is compared with get the same recipe
+    # and length, as in the paper; so do a -ft model and its -ft-gd-tr partner.
     recipes:
-      sceneflow: {recipe: cpu-tiny, steps: 100, batch_size: 3, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 90}, raft: {steps: 30, amp: false}}}
-      kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 30, batch_size: 3}
+      sceneflow: {recipe: cpu-tiny, steps: 1500, batch_size: 3, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 3000}, raft: {steps: 30, amp: false}}}
+      kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 80, batch_size: 3}
       middlebury: *tiny_ft
       eth3d: *tiny_ft
       # not the paper's 10:1 ratio of -ft to -ft-gd-tr epochs: at this scale every fine-tune is one
-      # shared training (same config, same id) and a tenth of 30 steps would not move the weights
+      # shared training (same config, same id) and a tenth of 80 steps would barely move the weights
       middlebury_gd_tr: *tiny_ft
       eth3d_gd_tr: *tiny_ft
     datasets:
       # the same target-domain training set stands in for KITTI 12 / trainingQ / the ETH3D split, so the
       # three -ft models of each network are one training run (same config, same id)
-      sceneflow: {dataset: synthetic, split: train, kwargs: {domain: source, n: 64, height: 128, width: 256, max_disp: 48, seed: 1}}
-      kitti12_train: &target_train {dataset: synthetic, split: train, kwargs: {domain: target, n: 24, height: 128, width: 256, max_disp: 48, seed: 2}}
+      sceneflow: {dataset: synthetic, split: train, kwargs: {domain: source, n: 1000, height: 128, width: 256, max_disp: 48, seed: 1}}
+      kitti12_train: &target_train {dataset: synthetic, split: train, kwargs: {domain: target, n: 200, height: 128, width: 256, max_disp: 48, seed: 2}}
       middlebury_trainingQ: *target_train
       eth3d_ft: *target_train
       kitti15:

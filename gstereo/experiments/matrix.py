@@ -159,6 +159,7 @@ class Matrix:
     shipped_trains: Dict[str, str] = field(default_factory=dict)  # model alias -> the training they stand for
     notes: List[str] = field(default_factory=list)  # what the plan should say (shipped weights not used, ...)
     retrain: bool = False  # the shipped weights' trainings are run (--retrain)
+    expected: Dict[str, Any] = field(default_factory=dict)  # the profile's measured time (`expected:`)
 
     def select(self, names: Sequence[str]) -> List[str]:
         """Run ids of the named tables / figures (``all``: everything), in matrix order."""
@@ -610,7 +611,7 @@ def expand(
     figures = {n: ex.figure(n, f) for n, f in figs_raw.items()}
     return Matrix(profile, cfg.path, Path(results_dir), tables, figures, ex.runs, ex.trains,
                   {"dataset": ex.spec_paths, "model": ex.pipeline_paths}, list(ex.absent), parse_claims(cfg, tables),
-                  ex.shipped, ex.shipped_trains, ex.notes, retrain)
+                  ex.shipped, ex.shipped_trains, ex.notes, retrain, dict(cfg.data.get("expected") or {}))
 
 
 def check_names(cfg: Config, matrix: Matrix) -> None:

@@ -257,6 +257,17 @@ def absent_report(matrix: Matrix, run_ids: Sequence[str]) -> Tuple[List[str], Di
     return lines, missing
 
 
+def expected_time(matrix: Matrix, tables: Sequence[str]) -> List[str]:
+    """The profile's measured time of the whole job (``expected:``), with or without the real samples."""
+    e = matrix.expected
+    if not e or (tables and "all" not in tables) or matrix.retrain:
+        return []
+    real = not any(a.variant == "real" for a in matrix.absent)
+    minutes = e["minutes"] if real or e.get("minutes_without_real") is None else e["minutes_without_real"]
+    return [f"expected: about {minutes:g} min from an empty results folder ({'with' if real else 'without'} the "
+            f"real samples; measured {e['measured']})"]
+
+
 def shipped_report(matrix: Matrix) -> List[str]:
     """What the matrix takes from the package's shipped weights, what it trains in their place and why,
     and what ``--retrain`` costs (the manifest's seconds of the trainings that made them)."""
@@ -335,7 +346,7 @@ def reproduce(
     log(f"profile {matrix.profile}: {len(ids)} runs in {', '.join(tables)}; shard {shard[0]}/{shard[1]} has "
         f"{len(mine)} runs ({sum(record_done(matrix.results_dir, r) for r in mine)} done) and {len(trains)} "
         f"trainings ({sum(train_done(matrix.trains[t]) for t in trains)} done)")
-    for line in lines + shipped_report(matrix):
+    for line in lines + shipped_report(matrix) + expected_time(matrix, tables):
         log(line)
     pending = [matrix.trains[t] for t in trains if not train_done(matrix.trains[t])]
     if pending:

@@ -102,11 +102,13 @@ def build() -> Type[BaseModel]:
         metrics=(Optional[Union[typing.Literal["*"], List[str]]], None), blocks=(Optional[typing.Literal["*"]], None),
         relation=(typing.Literal["<", "best"], "<"), factor=(Number, 1.0), within=(Number, 0.0), margin=(Number, 0.02),
         source=(str, ...), **{"for": (Optional[Dict[str, List[Union[str, Number]]]], None)})
+    Expected = create_model("Expected", __config__=_CONFIG, minutes=(Number, ...),
+                            minutes_without_real=(Optional[Number], None), measured=(str, ...))
     sections = {
         "data_root": Str, "mono_dir": Str, "defaults": Run, "learned_nets": List[str], "networks": Dict[str, Network],
         "datasets": Dict[str, Union[Spec, List[Spec]]], "recipes": Dict[str, Recipe], "models": Dict[str, Model],
         "tables": Dict[str, Table], "figures": Dict[str, Figure], "claims": List[Claim],
-        "shipped": Dict[str, str],
+        "shipped": Dict[str, str], "expected": Expected,
     }
     Profile = _section("Profile", list(sections), sections)
     top = dict(sections, version=int, default_profile=Str, include=Str, profiles=Dict[str, Profile])
@@ -166,7 +168,7 @@ _WHAT = {"ExperimentsFile": "the top level", "Profile": "a profile", "RunFields"
          "Recipe": "a recipe (TrainConfig fields, by_net)", "RecipeOverride": "a by_net override (TrainConfig)",
          "DatasetSpec": "a dataset spec", "Training": "a training", "Model": "a model", "Network": "a network",
          "Row": "a row", "Block": "a block", "Table": "a table", "Figure": "a figure", "Series": "a series",
-         "Column": "a column", "GridAxis": "a grid axis", "GridGroup": "a grid group", "Claim": "a claim"}
+         "Column": "a column", "GridAxis": "a grid axis", "GridGroup": "a grid group", "Claim": "a claim", "Expected": "the expected time"}
 
 
 _FLAT = ("RunFields", "Recipe", "RecipeOverride")
