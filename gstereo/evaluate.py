@@ -304,8 +304,13 @@ def run_split(
     results_dir: Optional[Path] = Path("results"),
     progress: bool = True,
     on_pair: Optional[Callable[[Dict[str, Any], np.ndarray, StereoSample, np.ndarray, np.ndarray], None]] = None,
+    score: bool = True,
 ) -> Dict[str, Any]:
     """Run ``cfg`` over its split and return the record (also written to ``results_dir/<id>.json``).
+
+    A pair without a valid GT pixel is left out of the metrics and named (``dataset.no_gt``, a
+    warning); a split where no pair has GT is an error, unless ``score`` is False (``gstereo predict``:
+    every pair is predicted, nothing is scored).
 
     Record keys: ``id``, ``config`` (resolved), ``pipeline`` (its describe()), ``dataset``
     (name, pairs, skipped), ``metrics`` (All region, per-image mean: ``bad2``..., ``avg``,
@@ -327,6 +332,7 @@ def run_split(
     thresholds = cfg.thresholds
     per_image: List[Dict[str, Any]] = []
     counts: List[Dict[str, Dict[str, float]]] = []
+    no_gt: List[str] = []  # pairs without a valid GT pixel
     t_start = time.perf_counter()
 
     batch = max(1, int(getattr(pipeline, "batch_size", 1)))
@@ -371,7 +377,13 @@ def run_split(
                         f"{cfg.model} returned {pred.shape} for a {sample.disp.shape} pair {sample.name}"
                     )
                 c = M.evaluate_image(pred, sample.disp, sample.valid, thresholds, sample.noc, m)
-                counts.append(c)
+                scored = c["all"]["n"] > 0
+                if scored:
+                    counts.append(c)
+                else:  # nothing to score: named and counted, never averaged in as a result
+                    no_gt.append(sample.name)
+                    if score:
+                        warnings.warn(f"{sample.name}: no valid GT pixel, the pair is left out of the metrics")
                 entry = {
                     "name": sample.name,
                     "regions": {r: M.counts_to_metrics(v, thresholds) for r, v in c.items()},
@@ -380,7 +392,8 @@ def run_split(
                     "hints": int(m.sum()),
                     "seconds": dt,
                 }
-                per_image.append(entry)
+                if scored or not score:
+                    per_image.append(entry)
                 if on_pair is not None:
                     on_pair(entry, pred, sample, g, m)
                 advance()
@@ -399,12 +412,16 @@ def run_split(
     else:
         body(lambda: None)
 
+    if score and not counts:
+        raise GStereoError(f"{cfg.dataset}: none of the {n} pair(s) has a valid GT pixel ({', '.join(no_gt[:3])}"
+                           f"{' ...' if len(no_gt) > 3 else ''}): nothing to score (`gstereo predict` needs no GT)")
     regions = M.aggregate(counts, thresholds, "mean")
     record = {
         "id": rid,
         "config": cfg.to_dict(),
         "pipeline": dict(pipeline.describe(), **({"vpp_inputs": pipeline.vpp_inputs} if cfg.guidance == "vpp" else {})),
-        "dataset": {"name": cfg.dataset, "pairs": n, "skipped": int(getattr(dataset, "skipped", 0))},
+        "dataset": {"name": cfg.dataset, "pairs": len(per_image), "skipped": int(getattr(dataset, "skipped", 0)),
+                    "no_gt": no_gt},
         "metrics": regions.get("all", {}),
         "regions": regions,
         "pooled": M.aggregate(counts, thresholds, "pooled"),

@@ -141,5 +141,5 @@ def predict_split(cfg: Any, writer: DisparityWriter, progress: bool = True) -> D
     if cfg.guide == "test" and cfg.hints not in ("file", "lidar"):
         raise GStereoError("predict takes hints only from files (--hints-dir) or LiDAR (--hints lidar), "
                            f"got --hints {cfg.hints or 'default'}: a split without GT has none to sample")
-    rec = run_split(cfg, results_dir=None, progress=progress, on_pair=writer.on_pair)
+    rec = run_split(cfg, results_dir=None, progress=progress, on_pair=writer.on_pair, score=False)
     return {"pairs": rec["dataset"]["pairs"], "seconds_per_pair": rec["seconds_per_image"], "files": writer.written}

@@ -7,6 +7,7 @@ tmp folder, and fails early or runs on 32x48 px pairs, so the module stays fast.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -299,3 +300,50 @@ def test_usage_errors_without_click(tmp_path):
             "sys.argv = ['gstereo', 'run', 'synthetic', '--bogus']; main()")
     res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=60)
     one_error(res, 2, "--bogus")
+
+
+class TestPairsWithoutGT:
+    """A pair whose GT has no valid pixel is never a result: named and left out, an error when it is all."""
+
+    @staticmethod
+    def _kitti(root, frames=("000000_10", "000001_10"), empty=("000000_10",)):
+        rng = np.random.default_rng(0)
+        for f in frames:
+            for sub in ("image_2", "image_3"):
+                (root / "training" / sub).mkdir(parents=True, exist_ok=True)
+                cv2.imwrite(str(root / "training" / sub / f"{f}.png"), rng.integers(0, 255, (64, 128, 3), np.uint8))
+            (root / "training" / "disp_occ_0").mkdir(parents=True, exist_ok=True)
+            io.write_kitti_png(root / "training" / "disp_occ_0" / f"{f}.png",
+                               np.zeros((64, 128), np.float32) if f in empty else np.full((64, 128), 5.0, np.float32))
+        return root
+
+    def test_all_zero_kitti_gt_is_an_error(self, tmp_path):
+        root = self._kitti(tmp_path / "k", frames=("000000_10",))
+        p = gst(tmp_path, "run", "kitti15", "--data-root", str(root), "--model", "sgm", "--max-disp", "16",
+                     "--results", str(tmp_path / "r"))
+        assert one_error(p).startswith("error: kitti15: none of the 1 pair(s) has a valid GT pixel (000000_10)")
+        assert not list((tmp_path / "r").glob("*.json"))
+
+    def test_all_inf_middlebury_gt_is_an_error(self, tmp_path):
+        root = _middlebury(tmp_path / "mb")
+        io.write_pfm(root / "trainingQ" / "Tiny" / "disp0GT.pfm", np.full((32, 48), np.inf, np.float32))
+        p = gst(tmp_path, "run", "middlebury", "--data-root", str(root), "--split", "trainingQ", "--model", "sgm",
+                "--results", str(tmp_path / "r"))
+        assert one_error(p).startswith("error: middlebury: none of the 1 pair(s) has a valid GT pixel")
+
+    def test_one_pair_without_gt_is_named_and_left_out(self, tmp_path):
+        root = self._kitti(tmp_path / "k")
+        p = gst(tmp_path, "run", "kitti15", "--data-root", str(root), "--model", "sgm", "--max-disp", "16",
+                     "--results", str(tmp_path / "r"), "--json")
+        assert p.returncode == 0, p.stderr
+        assert "warning: 000000_10: no valid GT pixel, the pair is left out of the metrics" in p.stderr
+        rec = json.loads(p.stdout)
+        assert rec["dataset"]["pairs"] == 1 and rec["dataset"]["no_gt"] == ["000000_10"]
+        assert [e["name"] for e in rec["per_image"]] == ["000001_10"] and rec["metrics"]["avg"] >= 0
+
+    def test_predict_needs_no_gt(self, tmp_path):
+        root = self._kitti(tmp_path / "k", frames=("000000_10",))
+        p = gst(tmp_path, "predict", "kitti15", "--data-root", str(root), "--split", "training", "--model", "sgm",
+                     "--max-disp", "16", "--save-disp", str(tmp_path / "out"))
+        assert p.returncode == 0, p.stderr
+        assert list((tmp_path / "out").rglob("000000_10.png"))
