@@ -199,11 +199,11 @@ def run(
     seed: int = typer.Option(0),
     max_disp: Optional[int] = typer.Option(None, help="disparity range, px (default: the dataset's); PSMNet's maxdisp follows it"),
     thresholds: Optional[str] = typer.Option(None, help="comma-separated bad-N thresholds (default: the paper's for the dataset)"),
-    limit: Optional[int] = typer.Option(None, help="evaluate only the first N pairs"),
+    limit: Optional[int] = typer.Option(None, min=1, help="evaluate only the first N pairs"),
     model_opt: List[str] = typer.Option([], "--model-opt", help="pipeline option KEY=VALUE (repeatable), e.g. P2=120, mono_dir=DIR, base=sgm"),
     data_opt: List[str] = typer.Option([], "--data-opt", help="dataset option KEY=VALUE (repeatable), e.g. gt_root=DIR, n=16"),
     device: str = typer.Option("cpu", help="cpu | cuda"),
-    batch_size: Optional[int] = typer.Option(None, help="networks: pairs per forward (same-size pairs are batched)"),
+    batch_size: Optional[int] = typer.Option(None, min=1, help="networks: pairs per forward (same-size pairs are batched)"),
     results: Path = typer.Option(Path("results"), help="folder for run records"),
     json_out: bool = typer.Option(False, "--json", help="print the run record as one JSON object on stdout"),
     trust_weights: bool = typer.Option(False, "--trust-weights", help=_TRUST_HELP),
@@ -257,7 +257,7 @@ def predict(
     seed: int = typer.Option(0),
     max_disp: Optional[int] = typer.Option(None, help="disparity range, px (default: the dataset's); PSMNet's maxdisp follows it"),
     scenes: Optional[str] = typer.Option(None, help="comma-separated pair names to keep"),
-    limit: Optional[int] = typer.Option(None, help="only the first N pairs"),
+    limit: Optional[int] = typer.Option(None, min=1, help="only the first N pairs"),
     model_opt: List[str] = typer.Option([], "--model-opt", help="pipeline option KEY=VALUE (repeatable)"),
     data_opt: List[str] = typer.Option([], "--data-opt", help="dataset option KEY=VALUE (repeatable)"),
     device: str = typer.Option("cpu", help="cpu | cuda"),
@@ -288,7 +288,7 @@ def show(
     dataset: str = typer.Argument(..., help="dataset name (as in `gstereo run`)"),
     out: Path = typer.Option(Path("results/show.png"), help="figure to write (.png | .pdf | .svg)"),
     dpi: int = typer.Option(120, min=20, max=600, help="PNG resolution (dots per inch of the 8-inch-wide figure)"),
-    index: int = typer.Option(0, help="which pair of the split"),
+    index: int = typer.Option(0, min=0, help="which pair of the split"),
     model: str = typer.Option("sgm"),
     guide: str = typer.Option("test", help="none | test"),
     data_root: Optional[Path] = typer.Option(None),
@@ -352,16 +352,16 @@ def train(
     epochs: Optional[int] = typer.Option(None, help="override the recipe's length in epochs"),
     steps: Optional[int] = typer.Option(None, help="override the recipe's length in optimiser steps"),
     max_minutes: Optional[float] = typer.Option(None, help="stop (and save) after this many minutes"),
-    batch_size: Optional[int] = typer.Option(None, help="pairs per step and process (default: the recipe's)"),
+    batch_size: Optional[int] = typer.Option(None, min=1, help="pairs per step and process (default: the recipe's)"),
     lr: Optional[float] = typer.Option(None, help="override the recipe's base learning rate"),
     crop: Optional[str] = typer.Option(None, help="crop HxW, e.g. 256x512 (default: the recipe's)"),
     seed: int = typer.Option(0),
     device: str = typer.Option("cpu", help="cpu | cuda"),
     amp: Optional[bool] = typer.Option(None, "--amp/--no-amp", help="mixed precision (bf16 autocast; default: the recipe's)"),
     resume: bool = typer.Option(True, "--resume/--no-resume", help="continue <out>/checkpoint.pt if it exists (an interrupted run: the same command resumes it); --no-resume refuses an existing one"),
-    workers: int = typer.Option(0, help="DataLoader worker processes"),
-    save_every: int = typer.Option(100, help="steps between checkpoints (0: only at the end)"),
-    threads: Optional[int] = typer.Option(None, help="torch CPU threads"),
+    workers: int = typer.Option(0, min=0, help="DataLoader worker processes"),
+    save_every: int = typer.Option(100, min=0, help="steps between checkpoints (0: only at the end)"),
+    threads: Optional[int] = typer.Option(None, min=1, help="torch CPU threads"),
     log_every: Optional[int] = typer.Option(None, help="steps between scalar rows in <out>/train_log.csv (+ TensorBoard with the tensorboard extra) and plain lines off a terminal (default: ~20 per run)"),
     trust_weights: bool = typer.Option(False, "--trust-weights", help=_TRUST_HELP),
 ) -> None:
@@ -377,9 +377,6 @@ def train(
     for name, v in (("--lr", lr), ("--max-minutes", max_minutes), ("--k", k), ("--c", c)):
         if v is not None and not v > 0:
             _fail(f"{name} must be > 0, got {v}")
-    for name, v, least in (("--save-every", save_every, 0), ("--workers", workers, 0), ("--threads", threads, 1)):
-        if v is not None and v < least:
-            _fail(f"{name} must be >= {least}, got {v}")
     require_writable_dir(out, "--out (the run folder)")
     from .training import TrainConfig, train as run_training
 
@@ -430,7 +427,7 @@ def sweep(
     density: Optional[float] = typer.Option(None, help="hint density of noise/outlier sweeps"),
     seed: int = typer.Option(0),
     max_disp: Optional[int] = typer.Option(None),
-    limit: Optional[int] = typer.Option(None, help="first N pairs only"),
+    limit: Optional[int] = typer.Option(None, min=1, help="first N pairs only"),
     device: str = typer.Option("cpu"),
     results: Path = typer.Option(Path("results"), help="folder for run records (points already there are reused)"),
     out: Optional[Path] = typer.Option(None, help="curve figure, .png | .pdf | .svg (default results/sweeps/<kind>-<model>-<dataset>.png)"),
@@ -522,7 +519,7 @@ def reproduce(
     data_root: Optional[Path] = typer.Option(None, help="folder with the datasets (default: the profile's data_root)"),
     shard: Optional[str] = typer.Option(None, help="i/n: run only this share of the matrix (SLURM array tasks)"),
     format: str = typer.Option("markdown", "--format", help="markdown | latex"),
-    threads: Optional[int] = typer.Option(None, help="torch CPU threads (1 on a machine shared with other jobs)"),
+    threads: Optional[int] = typer.Option(None, min=1, help="torch CPU threads (1 on a machine shared with other jobs)"),
     dry_run: bool = typer.Option(False, "--dry-run", help="print the plan (every training and run, its inputs and whether they exist) and exit"),
     jobs: Optional[int] = typer.Option(None, min=1, help="worker processes (default: 2 for a CPU job on 2+ cores, else 1); --threads is per worker"),
     retrain: bool = typer.Option(False, "--retrain", help=_RETRAIN_HELP),
@@ -550,7 +547,7 @@ def sweep_kc(
     results: Path = typer.Option(Path("results")),
     data_root: Optional[Path] = typer.Option(None),
     shard: Optional[str] = typer.Option(None, help="i/n share of the sweep"),
-    threads: Optional[int] = typer.Option(None, help="torch CPU threads (1 on a machine shared with other jobs)"),
+    threads: Optional[int] = typer.Option(None, min=1, help="torch CPU threads (1 on a machine shared with other jobs)"),
     dry_run: bool = typer.Option(False, "--dry-run", help="print the plan (the networks it trains first, every run) and exit"),
     jobs: Optional[int] = typer.Option(None, min=1, help="worker processes (default: 2 for a CPU job on 2+ cores, else 1)"),
     retrain: bool = typer.Option(False, "--retrain", help=_RETRAIN_HELP),

@@ -11,6 +11,7 @@ import hashlib
 import json
 import numbers
 import platform
+import re
 import resource
 import sys
 import time
@@ -120,6 +121,7 @@ class RunConfig:
         if cfg.density is not None and not (0.0 <= cfg.density <= 1.0):
             raise GStereoError(f"--density must be in [0, 1], got {cfg.density}")
         _check_numbers(cfg)
+        check_device(cfg.device)
         cfg.thresholds = [float(t) for t in (cfg.thresholds or default_thresholds(cfg.dataset))]
         if cfg.data_root is not None:
             cfg.data_root = str(Path(cfg.data_root).expanduser().resolve())
@@ -132,6 +134,25 @@ class RunConfig:
 
     def to_dict(self) -> Dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+_DEVICE = re.compile(r"cpu|cuda(:\d+)?|mps")
+
+
+def check_device(device: str, here: bool = False) -> str:
+    """``device`` when it is ``cpu``, ``cuda[:N]`` or ``mps`` (and, with ``here``, present on this
+    machine); else a GStereoError."""
+    if not isinstance(device, str) or not _DEVICE.fullmatch(device):
+        raise GStereoError(f"--device must be cpu, cuda, cuda:N or mps, got {device!r}")
+    if here and device != "cpu":
+        import torch
+
+        ok = torch.cuda.is_available() and (":" not in device or int(device.split(":")[1]) < torch.cuda.device_count()) \
+            if device.startswith("cuda") else torch.backends.mps.is_available()
+        if not ok:
+            raise GStereoError(f"--device {device}: no such device on this machine (torch sees "
+                               f"{torch.cuda.device_count()} CUDA device(s)); use --device cpu")
+    return device
 
 
 def _check_numbers(cfg: RunConfig) -> None:
@@ -322,6 +343,7 @@ def run_split(
     """
     cfg = cfg.resolved()
     rid = run_id(cfg)
+    check_device(cfg.device, here=True)
     if results_dir is not None:
         require_writable_dir(results_dir, "results folder (--results)")
     dataset = build_dataset(cfg)

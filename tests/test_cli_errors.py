@@ -129,7 +129,7 @@ CASES = [
     # numbers that mean nothing
     ("k-negative", lambda t: ["run", "synthetic", "--k", "-1"], ["--k", "> 0"]),
     ("k-zero", lambda t: ["run", "synthetic", "--k", "0"], ["--k"]),
-    ("limit-zero", lambda t: ["run", "synthetic", "--limit", "0"], ["--limit", ">= 1"]),
+    ("limit-zero", lambda t: ["run", "synthetic", "--limit", "0"], ["--limit", "1"]),
     ("limit-negative", lambda t: ["run", "synthetic", "--limit", "-1"], ["--limit"]),
     ("thresholds-text", lambda t: ["run", "synthetic", "--thresholds", "abc"], ["--thresholds"]),
     ("thresholds-nonpositive", lambda t: ["run", "synthetic", "--thresholds", "-1,0"], ["--thresholds", "> 0"]),
@@ -194,7 +194,32 @@ CASES = [
     ("report-results-nowhere", lambda t: ["report", "--results", t / "nope"], ["results folder not found"]),
     ("reproduce-results-is-a-file", lambda t: ["reproduce", "--config", _yaml(t, MINI), "--results", _touch(t / "f")],
      ["--results", "file"]),
+    # numbers and devices that were accepted and ignored, or ended in a traceback
+    ("run-batch-size-zero", lambda t: ["run", "synthetic", "--batch-size", "0"], ["--batch-size"]),
+    ("train-batch-size-zero", lambda t: ["train", "--batch-size", "0", "--out", t / "o"], ["--batch-size"]),
+    ("reproduce-threads-zero", lambda t: ["reproduce", "--config", _yaml(t, MINI), "--threads", "0"], ["--threads"]),
+    ("reproduce-threads-negative", lambda t: ["reproduce", "--config", _yaml(t, MINI), "--threads", "-1"], ["--threads"]),
+    ("sweep-kc-threads-zero", lambda t: ["sweep-kc", "--config", _yaml(t, MINI), "--threads", "0"], ["--threads"]),
+    ("run-device-unknown", lambda t: ["run", "synthetic", *TINY, "--device", "tpu"], ["--device", "tpu"]),
+    ("run-device-absent", lambda t: ["run", "synthetic", *TINY, "--device", "cuda:7"], ["--device cuda:7", "no such device"]),
+    ("show-index-negative", lambda t: ["show", "synthetic", "--index", "-1", *TINY], ["--index"]),
+    ("yaml-init-cycle", lambda t: ["reproduce", "--config", _yaml(t, MINI.replace(
+        "models: {sgm: {net: sgm}}",
+        "models: {sgm: {net: sgm}, a: {net: sgm, train: {dataset: ok, init: b, recipe: r}},"
+        " b: {net: sgm, train: {dataset: ok, init: a, recipe: r}}}\nrecipes: {r: {recipe: cpu-tiny}}").replace(
+        "[{name: SGM, model: sgm}]", "[{name: SGM, model: a}]"))], ["models.a.train.init", "cycle: a -> b -> a"]),
+    ("yaml-duplicate-key", lambda t: ["reproduce", "--config", _yaml(t, MINI.replace("profiles:", "defaults: {seed: 1}\nprofiles:"))],
+     ["duplicate key 'defaults' (first at line 2)"]),
+    ("yaml-empty", lambda t: ["reproduce", "--config", _yaml(t, "# nothing\n")], ["empty", "include:"]),
+    ("yaml-python-tag", lambda t: ["reproduce", "--config", _yaml(t, "data_root: !!python/object/apply:os.getcwd []\n")],
+     ["no !!python"]),
+    ("yaml-binary", lambda t: ["reproduce", "--config", _touch_bytes(t / "exp.yaml", b"\xff\xfe\x00")], ["exp.yaml"]),
 ]
+
+
+def _touch_bytes(p: Path, data: bytes) -> Path:
+    p.write_bytes(data)
+    return p
 
 
 def _touch(p: Path) -> Path:

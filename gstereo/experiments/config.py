@@ -56,6 +56,22 @@ class Config:
         return GStereoError(f"{self.where(path)}: {msg}")
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.safe_load`` that refuses a key given twice in one mapping (YAML keeps the last silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":  # `<<: *anchor`: its keys may be overridden
+                continue
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (first at line {seen[key] + 1})", key_node.start_mark)
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep)
+
+
 def find_config(path: Optional[Union[str, Path]] = None) -> Path:
     """The experiments file to use: ``path``, else ./experiments.yaml, else the packaged copy."""
     if path is not None:
@@ -87,15 +103,20 @@ def _load(path: Path, seen: Tuple[Path, ...]) -> Tuple[Dict[str, Any], Dict[Path
         text = path.read_text(encoding="utf-8")
     except OSError as e:
         raise GStereoError(f"cannot read experiments file {path}: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise GStereoError(f"{path}: not a text (UTF-8) experiments file: byte {e.start} is {e.object[e.start]:#04x}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        if isinstance(e, yaml.constructor.ConstructorError) and str(problem).startswith("could not determine a constructor"):
+            problem = f"{problem} (only plain YAML is read: no !!python or other tags)"
         raise GStereoError(f"{path}: invalid YAML{at}: {problem}") from None
     if data is None:
-        data = {}
+        raise GStereoError(f"{path}: the experiments file is empty (start from `include: gstereo/experiments/"
+                           "experiments.yaml` and write what you change below it)")
     if not isinstance(data, dict):
         raise GStereoError(f"{path}: the top level must be a mapping, got {type(data).__name__}")
     inc = data.pop("include", None)

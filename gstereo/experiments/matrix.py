@@ -283,6 +283,7 @@ class _Expander:
         self.trains: Dict[str, Train] = {}
         self.absent: Dict[Absent, None] = {}  # ordered set
         self._model_cache: Dict[str, Tuple[str, Dict[str, Any], Optional[str], Optional[str]]] = {}
+        self._resolving: List[str] = []  # model aliases being resolved (init chains): a cycle is an error
 
     # ------------------------------------------------------------------ helpers
     def _mapping(self, path: Tuple[Key, ...], v: Any) -> Dict[str, Any]:
@@ -372,6 +373,17 @@ class _Expander:
         spec = self._lookup(path, self.models, alias, "model")
         if alias in self._model_cache:
             return self._model_cache[alias]
+        if alias in self._resolving:  # a training that starts (init) from itself, directly or not
+            chain = self._resolving[self._resolving.index(alias):] + [alias]
+            raise self.cfg.error(self.model_src[alias] + ("train", "init"), f"trainings start from each other in a "
+                                 f"cycle: {' -> '.join(chain)}")
+        self._resolving.append(alias)
+        try:
+            return self._resolve_model(path, alias, spec)
+        finally:
+            self._resolving.pop()
+
+    def _resolve_model(self, path, alias: str, spec: Any) -> Tuple[str, Dict[str, Any], Optional[str], Optional[str]]:
         mp = self.model_src[alias]
         self._check_keys(mp, self._mapping(mp, spec), MODEL_KEYS, "a model")
         net = self._need(mp, spec, "net")
