@@ -292,6 +292,14 @@ def build_dataset(cfg: RunConfig):
     if cfg.split is not None:
         kw["split"] = cfg.split
     if cfg.scenes:
+        import inspect
+
+        from .datasets import DATASETS, list_datasets
+
+        list_datasets()
+        if "scenes" not in inspect.signature(DATASETS.get(cfg.dataset)).parameters:
+            raise GStereoError(f"--scenes: dataset {cfg.dataset!r} has no named scenes to pick from "
+                               "(--limit N keeps its first N pairs)")
         kw["scenes"] = list(cfg.scenes)
     ds = create_dataset(cfg.dataset, **kw)
     if len(ds) == 0:

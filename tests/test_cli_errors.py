@@ -372,3 +372,36 @@ class TestPairsWithoutGT:
                      "--max-disp", "16", "--save-disp", str(tmp_path / "out"))
         assert p.returncode == 0, p.stderr
         assert list((tmp_path / "out").rglob("000000_10.png"))
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 200 KB tmpfs (root only; skipped where it cannot be mounted)."""
+    d = tmp_path / "disk"
+    d.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(d)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a small tmpfs here (needs root)")
+    yield d
+    subprocess.run(["umount", str(d)], capture_output=True)
+
+
+def test_full_disk_names_the_file(tiny_disk, tmp_path):
+    out = tiny_disk / "run"
+    res = gst(tmp_path, "train", "--model", "psmnet-tiny", *TINY[:8], "--crop", "32x48", "--batch-size", "2",
+              "--data-opt", "n=2", "--steps", "2", "--threads", "1", "--out", out)
+    line = one_error(res, 2, "cannot write", "No space left on device")
+    assert str(out) in line
+    log = out / "train_log.csv"
+    assert not log.exists() or log.stat().st_size > 0  # never truncated to nothing
+    (tiny_disk / "r").mkdir()
+    try:  # fill what is left
+        with open(tiny_disk / "filler", "wb") as f:
+            while True:
+                f.write(b"\0" * 4096)
+                f.flush()
+    except OSError:
+        pass
+    res = gst(tmp_path, "run", "synthetic", "--model", "sgm", *TINY, "--results", tiny_disk / "r")
+    line = one_error(res, 2, "No space left on device")
+    assert str(tiny_disk / "r") in line

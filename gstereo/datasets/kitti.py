@@ -76,15 +76,23 @@ class KITTIStereo(StereoDataset):
     def load(self, item: Dict[str, Any]) -> StereoSample:
         left = read_image(item["left"])
         disp, valid = read_kitti_png(item["disp"]) if item["disp"] is not None else no_gt(left)
+        if disp.shape != left.shape[:2]:
+            raise GStereoError(f"{item['disp']}: GT is {_wh(disp)}, its image {item['left']} is {_wh(left)}")
         noc = None
         if item["noc"] is not None:
             _, noc = read_kitti_png(item["noc"])
+            if noc.shape != valid.shape:
+                raise GStereoError(f"{item['noc']}: non-occlusion GT is {_wh(noc)}, {item['disp']} is {_wh(disp)}")
             noc &= valid
         return StereoSample(
             name=item["name"], left=left, right=read_image(item["right"]),
             disp=disp, valid=valid, noc=noc, calib=self._calib(item["calib"]),
             max_disp=self.max_disp or self.default_max_disp,
         )
+
+
+def _wh(a) -> str:
+    return f"{a.shape[1]}x{a.shape[0]}"
 
 
 @DATASETS.register("kitti15")

@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import hashlib
+import io
 import os
 import pickle
 import re
@@ -35,7 +36,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from ..atomic import atomic_write
+from ..atomic import atomic_write_bytes
 from ..errors import GStereoError
 
 FORMAT = "gstereo-checkpoint-1"
@@ -230,5 +231,13 @@ def save_checkpoint(
     if extra:
         obj["extra"] = dict(extra)
     obj.update(state)
-    p = atomic_write(Path(path).expanduser(), lambda f: torch.save(obj, f))
+    p = atomic_write_bytes(Path(path).expanduser(), to_bytes(obj))
     return sha256_file(p)
+
+
+def to_bytes(obj: Any) -> bytes:
+    """``torch.save`` into memory: the file write that follows fails with the OS's own error (a full disk
+    says so), where torch's zip writer reports a failed write as an opaque RuntimeError."""
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return buf.getvalue()

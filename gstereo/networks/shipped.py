@@ -112,11 +112,9 @@ def train_command(config: Mapping[str, Any]) -> str:
 def export(matrix: Any, out: Path = WEIGHTS_DIR) -> List[Path]:
     """Write the shipped weights of ``matrix.shipped`` (alias -> name) from the finished checkpoints of
     the matrix's trainings (``--retrain``), as float16 gstereo checkpoints, and the manifest."""
-    import torch
-
-    from ..atomic import atomic_write
+    from ..atomic import atomic_write_bytes
     from ..records import code_version
-    from .checkpoints import FORMAT, load_state, sha256_file
+    from .checkpoints import FORMAT, load_state, sha256_file, to_bytes
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -142,7 +140,7 @@ def export(matrix: Any, out: Path = WEIGHTS_DIR) -> List[Path]:
             "epe": metrics.get("epe"), "first_losses": metrics.get("first_losses"), "history": metrics.get("history"),
         }
         obj = {"format": FORMAT, "state_dict": sd, "cfg": st.get("cfg"), "shipped": info}
-        f = atomic_write(out / f"{name}.pt", lambda fh: torch.save(obj, fh))
+        f = atomic_write_bytes(out / f"{name}.pt", to_bytes(obj))
         entries[name] = dict(info, file=f.name, sha256=sha256_file(f), dtype="float16")
         written.append(f)
     doc = {"about": __doc__.splitlines()[0], "weights": entries}

@@ -8,8 +8,12 @@ gstereo[tensorboard]``) the same scalars go to ``<out>/tensorboard`` as ``train/
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 from typing import Any, Dict, Optional
+
+from ..atomic import atomic_write_text
+from ..errors import GStereoError
 
 LOG_CSV = "train_log.csv"
 TB_DIR = "tensorboard"
@@ -36,16 +40,21 @@ class ScalarLog:
         if self.path.is_file():  # rows a killed run wrote after its last checkpoint are redone
             with self.path.open(newline="", encoding="utf-8") as f:
                 kept = [r for r in csv.DictReader(f) if r.get("step", "").isdigit() and int(r["step"]) <= step]
-        self._file = self.path.open("w", newline="", encoding="utf-8")
+        head = io.StringIO()  # the kept rows replace the file at once: a full disk never leaves it empty
+        w = csv.DictWriter(head, fieldnames=COLUMNS, extrasaction="ignore", lineterminator="\r\n")
+        w.writeheader()
+        w.writerows(kept)
+        atomic_write_text(self.path, head.getvalue())
+        self._file = self.path.open("a", newline="", encoding="utf-8")
         self._csv = csv.DictWriter(self._file, fieldnames=COLUMNS, extrasaction="ignore")
-        self._csv.writeheader()
-        self._csv.writerows(kept)
-        self._file.flush()
         self.tb = tensorboard_writer(Path(out) / TB_DIR) if tensorboard else None
 
     def write(self, row: Dict[str, float]) -> None:
-        self._csv.writerow({k: row.get(k) for k in COLUMNS})
-        self._file.flush()
+        try:
+            self._csv.writerow({k: row.get(k) for k in COLUMNS})
+            self._file.flush()
+        except OSError as e:
+            raise GStereoError(f"cannot write {self.path}: {e.strerror or e}") from None
         if self.tb is not None:
             for k in COLUMNS[2:]:
                 if row.get(k) is not None:

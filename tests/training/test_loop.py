@@ -126,7 +126,7 @@ def test_feature_init_fine_tunes_from_a_checkpoint(tmp_path):
 
 def test_exception_existing_run_needs_resume(tmp_path):
     _fit(_cfg(tmp_path, steps=1))
-    with pytest.raises(GStereoError, match="--resume"):
+    with pytest.raises(GStereoError, match="--no-resume"):
         _fit(_cfg(tmp_path, steps=1))
     with pytest.raises(GStereoError, match="guide"):
         _fit(_cfg(tmp_path, steps=2, resume=True, guide="train"))
