@@ -214,7 +214,21 @@ CASES = [
     ("yaml-python-tag", lambda t: ["reproduce", "--config", _yaml(t, "data_root: !!python/object/apply:os.getcwd []\n")],
      ["no !!python"]),
     ("yaml-binary", lambda t: ["reproduce", "--config", _touch_bytes(t / "exp.yaml", b"\xff\xfe\x00")], ["exp.yaml"]),
+    ("kitti-gt-size", lambda t: ["run", "kitti15", "--data-root", _kitti_sizes(t / "k", gt=(32, 96)), "--max-disp", "16"],
+     ["disp_occ_0/000000_10.png", "GT is 96x32", "image_2/000000_10.png", "is 96x48"]),
+    ("kitti-noc-size", lambda t: ["run", "kitti15", "--data-root", _kitti_sizes(t / "k", noc=(48, 64)), "--max-disp", "16"],
+     ["disp_noc_0/000000_10.png", "64x48", "96x48"]),
+    ("scenes-without-scenes", lambda t: ["run", "synthetic", *TINY, "--scenes", "a"], ["--scenes", "'synthetic' has no named scenes"]),
 ]
+
+
+def _kitti_sizes(root: Path, gt=(48, 96), noc=None) -> Path:
+    """A KITTI 2015 frame of 48x96 whose GT (and non-occlusion GT) may be of another size."""
+    _kitti_layout(root, gt=False)
+    for sub, shape in (("disp_occ_0", gt), ("disp_noc_0", noc or gt)):
+        (root / "training" / sub).mkdir(parents=True, exist_ok=True)
+        io.write_kitti_png(root / "training" / sub / "000000_10.png", np.full(shape, 5.0, np.float32))
+    return root
 
 
 def _touch_bytes(p: Path, data: bytes) -> Path:
