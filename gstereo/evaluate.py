@@ -429,16 +429,29 @@ def run_split(
                 advance()
 
     if progress:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
         from rich.console import Console
 
-        with Progress(
-            TextColumn(f"[bold]{cfg.model}[/] {cfg.dataset} guide={cfg.guide}"),
-            BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-            console=Console(stderr=True), transient=True,
-        ) as bar:
-            task = bar.add_task("pairs", total=n)
-            body(lambda: bar.advance(task))
+        console = Console(stderr=True, highlight=False)
+        title = f"{cfg.model} {cfg.dataset} guide={cfg.guide}"
+        if console.is_terminal:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            with Progress(TextColumn(f"[bold]{title}[/]"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                          console=console, transient=True) as bar:
+                task = bar.add_task("pairs", total=n)
+                body(lambda: bar.advance(task))
+        else:  # a log file, SLURM: a plain line after the first pair, then at least every PLAIN_LINE_S
+            from .training.loop import PLAIN_LINE_S
+
+            state = {"done": 0, "last": time.monotonic()}
+
+            def advance() -> None:
+                state["done"] += 1
+                if (state["done"] == 1 or time.monotonic() - state["last"] >= PLAIN_LINE_S) and state["done"] < n:
+                    console.print(f"{title}: pairs {state['done']}/{n} ({time.perf_counter() - t_start:.0f} s)")
+                    state["last"] = time.monotonic()
+
+            body(advance)
     else:
         body(lambda: None)
 

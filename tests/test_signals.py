@@ -67,7 +67,9 @@ def test_run_stops_on_sigterm_between_pairs(tmp_path):
     cmd = ["gstereo", "run", "synthetic", "--model", "sgm", "--data-opt", "n=200", "--data-opt", "height=64",
            "--data-opt", "width=128", "--data-opt", "max_disp=16", "--max-disp", "16", "--results", str(tmp_path / "r")]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
-    time.sleep(8)
+    first = proc.stderr.readline()  # off a terminal the run says when its first pair is done
+    assert first.startswith("sgm synthetic guide=none: pairs 1/200"), first + proc.communicate()[1]
+    time.sleep(1)
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)

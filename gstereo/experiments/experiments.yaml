@@ -575,11 +575,13 @@ profiles:
     # and length, as in the paper; so do a -ft model and its -ft-gd-tr partner.
     recipes:
       sceneflow: {recipe: cpu-tiny, steps: 1500, batch_size: 3, by_net: {iresnet: {recipe: cpu-tiny-iresnet, steps: 3000}, raft: {steps: 30, amp: false}}}
-      kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 80, batch_size: 3}
+      # 160 fine-tuning steps (1.2 epochs of the 200 target pairs): chosen over 80 on target pairs that no
+      # table evaluates (seeds 16, 34, 44), where they improved the pretrained iResNet-tiny 7-14% against 5-9%
+      kitti: &tiny_ft {recipe: cpu-tiny-ft, steps: 160, batch_size: 3}
       middlebury: *tiny_ft
       eth3d: *tiny_ft
       # not the paper's 10:1 ratio of -ft to -ft-gd-tr epochs: at this scale every fine-tune is one
-      # shared training (same config, same id) and a tenth of 80 steps would barely move the weights
+      # shared training (same config, same id) and a tenth of 160 steps would barely move the weights
       middlebury_gd_tr: *tiny_ft
       eth3d_gd_tr: *tiny_ft
     datasets:

@@ -21,10 +21,11 @@ def no_data(tmp_path, monkeypatch) -> Path:
 
 @pytest.fixture
 def make_matrix(tmp_path, no_data):
-    """``make_matrix(profile, results=None, path=None)`` -> Matrix of the packaged (or given) YAML."""
+    """``make_matrix(profile, results=None, path=None, retrain=True)`` -> Matrix of the packaged (or given)
+    YAML; by default every training is planned (``retrain``), shipped weights or not."""
 
-    def make(profile: str = "cpu", results: Path = None, path: Path = None):
+    def make(profile: str = "cpu", results: Path = None, path: Path = None, retrain: bool = True):
         cfg, name = with_profile(load_config(path or PACKAGED), profile)
-        return expand(cfg, name, results or tmp_path / "results", str(no_data))
+        return expand(cfg, name, results or tmp_path / "results", str(no_data), retrain=retrain)
 
     return make

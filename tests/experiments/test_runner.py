@@ -179,7 +179,7 @@ class TestAbsentInputs:
         reproduce(m, ["kitti15"], (0, 1), FakeExecutor().run, FakeExecutor().train, log=lines.append)
         assert f"skipped table kitti15, variant real (KITTI 2015, 2 real frames): {no_data / 'kitti2015'} not found" in lines
         trains = next(x for x in lines if x.startswith("trains 8 network(s) first"))  # said before it starts
-        assert "psmnet-gd-tr (psmnet-tiny, steps 100)" in trains
+        assert "psmnet-gd-tr (psmnet-tiny, steps 1500)" in trains
 
     def test_runs_without_their_data_are_left_out_not_failed(self, tmp_path, make_matrix, no_data):
         m = make_matrix("full", tmp_path / "r")
