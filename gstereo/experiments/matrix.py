@@ -413,8 +413,9 @@ class _Expander:
     def _shipped(self, alias: str, t: Train) -> Optional[str]:
         """The shipped weights that stand for training ``t`` of ``alias`` (None: train it)."""
         name = self.shipped.get(alias)
-        if name is None:
-            return None
+        if name is None:  # another alias of a shipped training (an -avg baseline: its guide mode acts at evaluation only)
+            return None if self.retrain else next(
+                (n for n in self.shipped.values() if shipped.manifest().get(n, {}).get("train_id") == t.id), None)
         self.shipped_trains[alias] = t.id
         if self.retrain:
             return None

@@ -123,3 +123,14 @@ def test_packaged_weights_reproduce_their_first_steps(tmp_path, name):
 def test_packaged_weights_fit_size_budget():
     files = [shipped.WEIGHTS_DIR / e["file"] for e in PACKAGED.values()]
     assert sum(f.stat().st_size for f in files) < 25 << 20
+
+
+def test_main_job_trains_only_fine_tunes_from_the_packaged_weights(tmp_path):
+    """With the package's weights every source pretraining of the cpu profile (its -avg aliases included)
+    is taken from them; what is left to train starts from one of them."""
+    from gstereo.experiments import load_matrix
+
+    m = load_matrix(None, "cpu", tmp_path / "r", str(tmp_path))
+    assert not m.notes, m.notes
+    assert m.trains and all(str(t.config["init"]).startswith(str(shipped.WEIGHTS_DIR)) for t in m.trains.values())
+    assert {e["train_id"] for e in PACKAGED.values()}.isdisjoint(m.trains)
