@@ -331,8 +331,12 @@ def claims_frame(matrix: "Matrix", records: Records, failed: Optional[Mapping[st
             t = matrix.tables[c.table]
             got = outcome(c, t, ours, variant)
             why = got.why
-            if got.status == NOT_MEASURED and (c.table, variant) in absent:
-                why = f"data absent: {absent[(c.table, variant)].path} not found"
+            if got.status == NOT_MEASURED:
+                paths = [t.blocks[t.rows[x.row].block].absent.get(variant) for x in (c.a, c.b) if x and x.row is not None]
+                paths = [q for q in dict.fromkeys(paths) if q] or ([absent[(c.table, variant)].path]
+                                                                   if (c.table, variant) in absent else [])
+                if paths:
+                    why = f"data absent: {' and '.join(paths)} not found"
             paper = outcome(c, t, paper_values, variant, margin=0.0)
             rows.append({
                 "claim": c.id, "variant": variant, "table": c.table, "a": c.a.label,

@@ -82,6 +82,7 @@ class Block:
     name: str
     bold: bool  # bold the best value per column inside this block (the paper skips some blocks)
     labels: Dict[str, str]  # variant -> label of the evaluation set
+    absent: Dict[str, str] = field(default_factory=dict)  # variant -> the missing path that leaves it out
 
 
 @dataclass
@@ -330,8 +331,9 @@ class _Expander:
         return models, src
 
     # ------------------------------------------------------------------ datasets
-    def eval_specs(self, path, alias: Any) -> List[Dict[str, Any]]:
-        """Specs of an evaluation alias that exist on this machine, each with a ``variant``."""
+    def eval_specs(self, path, alias: Any, missing: Optional[Dict[str, str]] = None) -> List[Dict[str, Any]]:
+        """Specs of an evaluation alias that exist on this machine, each with a ``variant``
+        (``missing`` collects variant -> the absent path of those left out)."""
         raw = self._lookup(path, self.datasets, alias, "dataset")
         specs = raw if isinstance(raw, list) else [raw]
         out = []
@@ -344,6 +346,8 @@ class _Expander:
             if req is not None and not Path(req).exists():
                 owner = f"{str(path[0]).rstrip('s')} {path[1]}" if len(path) > 1 else str(alias)
                 self.absent[Absent(owner, s["variant"], s["label"], str(req))] = None
+                if missing is not None:
+                    missing.setdefault(s["variant"], str(req))
                 continue
             out.append(s)
         return out
@@ -521,10 +525,11 @@ class _Expander:
             ev = blk.get("eval", t.get("eval"))
             if ev is None:
                 raise self.cfg.error(bp, "missing field 'eval' (on the block or its table)")
-            specs = self.eval_specs(bp + ("eval",) if "eval" in blk else p + ("eval",), ev)
+            missing: Dict[str, str] = {}
+            specs = self.eval_specs(bp + ("eval",) if "eval" in blk else p + ("eval",), ev, missing)
             self._check_keys(bp, blk, {"name", "eval", "bold", "rows"}, "a block")
             block = Block(str(blk.get("name", "")), bool(blk.get("bold", True)),
-                          {s["variant"]: s["label"] for s in specs})
+                          {s["variant"]: s["label"] for s in specs}, missing)
             tab.blocks.append(block)
             for r, row in enumerate(self._need(bp, blk, "rows")):
                 rp = bp + ("rows", r)

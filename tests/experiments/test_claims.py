@@ -78,7 +78,11 @@ def test_records_are_judged_with_the_margin(make_matrix):
     # the real variant has no data here: not measured, and why
     real = df[df.variant == "real"]
     assert (real["status"] == C.NOT_MEASURED).all()
-    assert real.set_index("claim").loc["kitti15.PSMNet.gd.avg", "why"].startswith("data absent: ")
+    why = real.set_index("claim")["why"]
+    assert why["kitti15.PSMNet.gd.avg"].startswith("data absent: ")
+    # each block names its own dataset (Table 5's KITTI 2012 block, Table 6's ETH3D block)
+    assert why["sgm_kitti.all.KITTI-2012.bad2"].endswith("kitti2012 not found")
+    assert why["sgm_more.all.ETH3D.avg"].endswith("eth3d not found")
 
 
 def test_missing_records_and_failures_are_named(make_matrix):
