@@ -76,9 +76,12 @@ def main() -> None:
     except typer.Exit as e:  # click < 8.2 re-raises Exit in non-standalone mode
         code = e.exit_code
     except (Exception, KeyboardInterrupt) as e:
+        interrupt.hold()
         code = _exit_code(e)
         if code < 0:  # a bug: keep its traceback
             raise
+    if interrupt.hold() and code == 0:  # Ctrl-C as the command ended: its work is saved all the same
+        code = EXIT_INTERRUPTED
     if code == EXIT_INTERRUPTED:  # typer turns Ctrl-C into Exit(130)
         typer.echo("interrupted: finished work is saved; run the same command again to resume", err=True)
     sys.exit(code)
@@ -340,7 +343,7 @@ def train(
     split: Optional[str] = typer.Option(None, help="dataset split (dataset-specific)"),
     data_opt: List[str] = typer.Option([], "--data-opt", help="dataset option KEY=VALUE, repeatable (e.g. n=200 height=192)"),
     model_opt: List[str] = typer.Option([], "--model-opt", help="model option KEY=VALUE, repeatable (e.g. maxdisp=192)"),
-    recipe: str = typer.Option("cpu-tiny", help="cpu-tiny | cpu-tiny-iresnet | cpu-tiny-ft | psmnet-sceneflow | psmnet-kitti-ft | iresnet-sceneflow | iresnet-kitti-ft"),
+    recipe: str = typer.Option("cpu-tiny", help="cpu-tiny | cpu-tiny-iresnet | cpu-tiny-ft | psmnet-sceneflow | psmnet-kitti-ft | iresnet-sceneflow | iresnet-kitti-ft | raft-sceneflow"),
     guide: str = typer.Option("none", help="none | train (hints sampled from GT on the fly)"),
     guidance: str = typer.Option("modulation", help="modulation (-gd-tr) | vpp (hints painted into the crops, -vpp-tr)"),
     vpp_opt: List[str] = typer.Option([], "--vpp-opt", help="VPP option KEY=VALUE (repeatable), e.g. wsize=7"),
@@ -464,7 +467,8 @@ def sweep(
 
 
 # ----------------------------------------------------------------------------- experiments (paper tables)
-_TABLE_HELP = "table name (ablation, kitti15, middlebury, eth3d, sgm_kitti, sgm_more, lidar, density) or all; repeatable"
+_TABLE_HELP = ("table or figure of experiments.yaml (ablation, kitti15, middlebury, eth3d, sgm_kitti, sgm_more, lidar, "
+               "resampling, guidance, density) or all; repeatable")
 
 
 def _matrix(config: Optional[Path], profile: Optional[str], results: Path, data_root: Optional[Path], check: bool,

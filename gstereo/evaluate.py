@@ -64,7 +64,8 @@ class RunConfig:
     15%-then-GT; ``lidar``: the sample's Velodyne scan; ``lidar-sim``: 64-beam pattern from GT;
     ``file``: the user's own hints, ``hint_kwargs["dir"]/<pair name>.png|.pfm|.npy``);
     ``None`` picks the dataset's paper default. ``density`` ``None`` = the protocol's default.
-    ``k``, ``c`` in full-resolution pixels. ``noise`` (px std) and ``outliers`` (fraction)
+    ``k``; ``c`` in full-resolution pixels (divided by the volume's stride; RAFT-Stereo's default
+    ``c_units=volume`` takes it at the volume's resolution, as its reference). ``noise`` (px std) and ``outliers`` (fraction)
     perturb the hints. ``max_disp`` ``None`` = the dataset's. ``limit``: first N pairs only.
     ``guidance``: how hints guide (``modulation``: the paper's, on the cost volume; ``vpp``: virtual
     pattern projection into the images, :mod:`gstereo.vpp`, with ``vpp`` its options).

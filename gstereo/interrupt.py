@@ -49,3 +49,11 @@ def critical() -> Iterator[None]:
         if _DEPTH == 0 and _PENDING:
             _PENDING = False
             raise KeyboardInterrupt
+
+
+def hold() -> bool:
+    """From now on every interrupt is held, never raised (the command's work is over: its exit code
+    and last lines are being written); True when one arrived while the work was ending."""
+    global _DEPTH
+    _DEPTH += 1
+    return _PENDING

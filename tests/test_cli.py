@@ -126,3 +126,24 @@ def test_show_writes_png(tmp_path, capsys, monkeypatch):
     assert code == 0, err
     img = cv2.imread(str(out))
     assert img is not None and img.shape[0] > 100
+
+
+def test_help_lists_every_packaged_table_and_recipe():
+    """The hand-written choice lists of --help name every table and figure of the packaged
+    experiments.yaml and every registered recipe (the installed script, as a user reads it)."""
+    import os
+    import subprocess
+
+    import yaml
+
+    from gstereo.experiments.config import PACKAGED
+    from gstereo.training.recipes import list_recipes
+
+    env = dict(os.environ, COLUMNS="400", TERM="dumb")
+    data = yaml.safe_load(PACKAGED.read_text())
+    text = subprocess.run(["gstereo", "reproduce", "--help"], capture_output=True, text=True, env=env).stdout
+    for name in [*data["tables"], *data.get("figures", {})]:
+        assert name in text, name
+    text = subprocess.run(["gstereo", "train", "--help"], capture_output=True, text=True, env=env).stdout
+    for name in list_recipes():
+        assert name in text, name

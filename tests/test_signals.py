@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -76,3 +77,21 @@ def test_run_stops_on_sigterm_between_pairs(tmp_path):
     assert proc.returncode == 130, err
     assert "interrupted: finished work is saved" in err and "Traceback" not in err and "SystemError" not in err
     assert not list((tmp_path / "r").glob("*.json"))  # a run's record is written whole or not at all
+
+
+def test_an_interrupt_as_the_command_ends_is_held(tmp_path):
+    """A Ctrl-C that lands while the command writes its last lines: exit 130 with the interrupted line,
+    never a signal death (-2) or a traceback."""
+    script = (
+        "import os, signal, sys\n"
+        "from gstereo import cli, interrupt\n"
+        "real = interrupt.install\n"
+        "def install():\n"
+        "    real()\n"
+        "    cli.app = lambda standalone_mode: os.kill(os.getpid(), signal.SIGINT) if interrupt.hold() is False else 0\n"
+        "interrupt.install = install\n"
+        "cli.main()\n"
+    )
+    p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert p.returncode == 130, p.stderr
+    assert p.stderr.strip() == "interrupted: finished work is saved; run the same command again to resume"

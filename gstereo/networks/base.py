@@ -12,7 +12,7 @@ normalised, padded tensors; :meth:`StereoNet.forward` does the rest the same way
 An all-zero ``valid`` gives the bit-identical output of ``valid=None`` (the modulation weight is
 exactly 1 there). ``cfg`` keys used here: ``mean``/``std`` (None: no normalisation), ``multiple``
 (pad H and W up to it) and ``pad`` (which sides take the padding: ``"top_right"`` as PSMNet's
-official test code, or ``"bottom_right"``).
+official test code, ``"bottom_right"``, or ``"centred"`` as RAFT-Stereo's demo).
 """
 
 from __future__ import annotations
@@ -23,7 +23,9 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-PAD_SIDES = ("top_right", "bottom_right")
+# where padding goes: PSMNet's test script (top and right), bottom and right, or centred on both axes
+# (RAFT-Stereo's demo.py / evaluate_stereo.py: InputPadder, mode "sintel")
+PAD_SIDES = ("top_right", "bottom_right", "centred")
 
 
 def check_inputs(
@@ -68,17 +70,23 @@ class InputPadder:
         self.height, self.width = height, width
         self.ph = (-height) % multiple
         self.pw = (-width) % multiple
-        self.top = self.ph if sides == "top_right" else 0
+        self.top = {"top_right": self.ph, "bottom_right": 0, "centred": self.ph // 2}[sides]
+        self.left = self.pw // 2 if sides == "centred" else 0
 
-    def pad(self, x: torch.Tensor) -> torch.Tensor:
-        """(…, H, W) -> (…, H + ph, W + pw), zeros in the padding."""
+    @property
+    def pads(self) -> tuple:
+        """``F.pad``'s (left, right, top, bottom)."""
+        return (self.left, self.pw - self.left, self.top, self.ph - self.top)
+
+    def pad(self, x: torch.Tensor, **kw: Any) -> torch.Tensor:
+        """(…, H, W) -> (…, H + ph, W + pw), zeros in the padding (``mode="replicate"``: the border)."""
         if self.ph == 0 and self.pw == 0:
             return x
-        return F.pad(x, (0, self.pw, self.top, self.ph - self.top))
+        return F.pad(x, self.pads, **kw)
 
     def unpad(self, x: torch.Tensor) -> torch.Tensor:
         """(…, H + ph, W + pw) -> (…, H, W): drops what :meth:`pad` added."""
-        return x[..., self.top : self.top + self.height, : self.width]
+        return x[..., self.top : self.top + self.height, self.left : self.left + self.width]
 
 
 def soft_argmin(cost: torch.Tensor, disparities: torch.Tensor) -> torch.Tensor:

@@ -1,15 +1,18 @@
 """RAFT-Stereo (Lipson, Teed, Deng, 3DV 2021), guided on its level-0 all-pairs correlation volume.
 
     fnet (both views, 1/s, s = 2^n_downsample) -> C[b, y, x, x'] = <f_L, f_R> / sqrt(C)
-    -> guided stereo modulation, C *= k exp(-((x - x') - g/s)^2 / (2 (c/s)^2)) at hinted pixels,
+    -> guided stereo modulation, C *= k exp(-((x - x') - g/s)^2 / (2 c^2)) at hinted pixels,
        before the avg-pool pyramid (so every level inherits it; the weight is a function of the
        hypothesis x - x', as in the VPP reference's guided RAFT-Stereo; k scales the signed score)
     -> ``iters`` GRU updates of the match x' = x - d, sampling 9 taps on each of 4 levels
     -> convex upsampling; disparity = -flow_x.
 
-Hints reach 1/s with :func:`gstereo.guidance.resample_hints` (``guide_mode`` average | nearest: the
-reference uses nearest); ``c`` is in full-resolution px and divided by s like every gstereo
-network (the reference keeps c = 1 at 1/s: pass ``--c 4`` to match it). Under ``--guidance vpp``
+Defaults are the VPP reference's guided RAFT-Stereo: hints reach 1/s by nearest sampling
+(:func:`gstereo.guidance.resample_hints`; ``guide_mode=average`` is gstereo's option) and ``c`` is
+in the volume's pixels, c = 1 at 1/s (``c_units=volume``; ``c_units=image`` divides c by s as
+gstereo's PSMNet and iResNet and the official guided PSMNet do). Images are padded to a multiple
+of 32 centred, replicating the border, as the official ``demo.py`` / ``evaluate_stereo.py``
+(``pad=centred``; ``bottom_right`` is the previous default); hints are padded with zeros. Under ``--guidance vpp``
 the context encoder keeps the *original* left image, the feature encoder sees the painted pair
 (``context=`` in :meth:`RAFTStereo.forward`), as the VPP reference does.
 
@@ -33,7 +36,7 @@ import torch.nn.functional as F
 from .. import guidance
 from ..errors import GStereoError
 from . import MODELS
-from .base import InputPadder, StereoNet, check_inputs, normalize
+from .base import PAD_SIDES, InputPadder, StereoNet, check_inputs, normalize
 from .raft_blocks import (BasicEncoder, BasicMultiUpdateBlock, CorrPyramid1D, MultiBasicEncoder, ResidualBlock,
                           convex_upsample, correlation)
 
@@ -43,7 +46,7 @@ _BASE: Dict[str, Any] = dict(
     hidden_dims=(128, 128, 128), context_norm="batch", n_downsample=2, n_gru_layers=3, slow_fast_gru=False,
     shared_backbone=False, corr_levels=4, corr_radius=4, iters=32, train_iters=16, gamma=0.9,
     widths=(64, 96, 128), fdim=256, motion=(64, 128), head=256, maxdisp=700,
-    mean=(0.5, 0.5, 0.5), std=(0.5, 0.5, 0.5), multiple=32, pad="bottom_right", guide_mode="average",
+    mean=(0.5, 0.5, 0.5), std=(0.5, 0.5, 0.5), multiple=32, pad="centred", guide_mode="nearest", c_units="volume",
     paper=_PAPER, source=_SOURCE, license="MIT", weights=None,
 )
 default_cfgs: Dict[str, Dict[str, Any]] = {
@@ -109,9 +112,7 @@ class RAFTStereo(StereoNet):
         padder = InputPadder(left.shape[-2], left.shape[-1], cfg["multiple"], cfg["pad"])  # images: replicate
 
         def prep(x: torch.Tensor) -> torch.Tensor:
-            x = normalize(x, cfg["mean"], cfg["std"])
-            pads = (0, padder.pw, padder.top, padder.ph - padder.top)
-            return F.pad(x, pads, mode="replicate") if padder.pw or padder.ph else x
+            return padder.pad(normalize(x, cfg["mean"], cfg["std"]), mode="replicate")
 
         x1, x2 = prep(left), prep(right)
         xc = prep(context) if context is not None else None
@@ -135,7 +136,8 @@ class RAFTStereo(StereoNet):
         gs, vs = gs[..., :W1], vs[..., :W1]
         cols = torch.arange(W1, device=g.device, dtype=gs.dtype).view(1, 1, 1, -1)
         target = torch.where(vs > 0, cols - gs, torch.zeros_like(gs))
-        w = guidance.modulation_weight(target, vs, torch.arange(W2, device=g.device, dtype=gs.dtype), k, c / s)
+        width = c / s if self.cfg["c_units"] == "image" else c
+        w = guidance.modulation_weight(target, vs, torch.arange(W2, device=g.device, dtype=gs.dtype), k, width)
         return w.permute(0, 2, 3, 1)  # B x H x W1 x W2
 
     def refine(self, x1, x2, xc, g, v, k, c, iters: int) -> List[torch.Tensor]:
@@ -205,6 +207,10 @@ def _create(variant: str, **overrides: Any) -> RAFTStereo:
             raise GStereoError(f"{variant} {key} must be an integer >= 1, got {cfg[key]!r}")
     if cfg["guide_mode"] not in ("average", "nearest"):
         raise GStereoError(f"guide_mode must be average or nearest, got {cfg['guide_mode']!r}")
+    if cfg["c_units"] not in ("volume", "image"):
+        raise GStereoError(f"c_units must be volume (c at 1/s, the reference) or image (c / s), got {cfg['c_units']!r}")
+    if cfg["pad"] not in PAD_SIDES:
+        raise GStereoError(f"pad must be one of {', '.join(PAD_SIDES)}, got {cfg['pad']!r}")
     for key in ("hidden_dims", "widths", "motion", "mean", "std"):
         cfg[key] = tuple(cfg[key])
     # RAFT-Stereo's sequence loss: prediction i of n weighs gamma^(n - 1 - i)

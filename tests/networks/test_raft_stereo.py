@@ -88,7 +88,7 @@ class TestLoading:
 
 class TestGuidance:
     def test_weight_peaks_at_the_hinted_hypothesis(self):
-        m = create_model("raft-stereo-tiny")  # 1/8 resolution
+        m = create_model("raft-stereo-tiny", c_units="image")  # 1/8 resolution, c in full-resolution px
         g = torch.zeros(1, 1, 16, 64)
         v = torch.zeros_like(g)
         g[0, 0, 0, 40], v[0, 0, 0, 40] = 16.0, 1.0  # full-res pixel (0, 40): feature (0, 5), d/8 = 2
@@ -98,6 +98,19 @@ class TestGuidance:
         assert int(row.argmax()) == 3 and abs(float(row.max()) - 10.0) < 1e-5  # x' = x - d = 5 - 2
         assert float(row[2]) == pytest.approx(10 * np.exp(-0.5))
         assert torch.all(w[0, 1] == 1) and torch.all(w[0, 0, :5] == 1)  # unhinted pixels: x1
+
+    def test_default_is_the_reference_guidance(self):
+        """vppstereo's guided RAFT-Stereo: nearest sampling to 1/s and c = 1 in the volume's pixels."""
+        ref, image = create_model("raft-stereo"), create_model("raft-stereo", c_units="image")
+        assert ref.cfg["guide_mode"] == "nearest" and ref.cfg["c_units"] == "volume"
+        g = torch.zeros(1, 1, 16, 64)
+        v = torch.zeros_like(g)
+        g[0, 0, 5, 41], v[0, 0, 5, 41] = 13.0, 1.0  # nearest to 1/4 keeps pixel (4, 40) only
+        assert torch.all(ref.modulation(g, v, 16, 16, 10.0, 1.0) == 1)
+        g[0, 0, 4, 40], v[0, 0, 4, 40] = 13.0, 1.0
+        assert torch.equal(ref.modulation(g, v, 16, 16, 10.0, 1.0), image.modulation(g, v, 16, 16, 10.0, 4.0))
+        with pytest.raises(GStereoError, match="c_units"):
+            create_model("raft-stereo", c_units="px")
 
     def test_guided_forward_end_to_end(self, tmp_path):
         m = create_model("raft-stereo", iters=2)
@@ -137,3 +150,26 @@ class TestGuidance:
         a = pipe.predict_vpp(s.left, s.right, vl, vr)
         b = pipe.predict(vl, vr)  # context from the painted left instead
         assert a.shape == s.disp.shape and not np.array_equal(a, b)
+
+
+REFERENCE = Path(__file__).resolve().parents[1] / "data" / "raft_reference_40x72.npz"
+
+
+@pytest.mark.parametrize("pad, same", [("centred", True), ("bottom_right", False)])
+def test_padding_of_the_official_demo(tmp_path, pad, same):
+    """A 40x72 input (padded to 64x96): the official demo pipeline's disparity, stored by
+    ``benchmarks/bench_raft_reference.py --noise --size 40x72 --iters 2 --write``, is reproduced with the
+    default centred replicate padding (bit for bit with the benchmark's threads; to float32 rounding of
+    another summation order here), and not with the bottom-right one (px apart)."""
+    ref = np.load(REFERENCE)
+    m = create_model("raft-stereo", iters=int(ref["iters"]), pad=pad)
+    assert create_model("raft-stereo").cfg["pad"] == "centred"
+    torch.save(_released_layout(m), tmp_path / "w.pth")
+    load_checkpoint(m, tmp_path / "w.pth")
+    m.eval()
+    to = lambda a: torch.from_numpy(a).permute(2, 0, 1).float()[None] / 255.0  # noqa: E731
+    with torch.no_grad():
+        out = m(to(ref["left"]), to(ref["right"]))[0, 0].numpy()
+    assert out.shape == ref["disparity"].shape
+    diff = np.abs(out - ref["disparity"]).max()
+    assert diff < 1e-4 if same else diff > 1.0
