@@ -46,7 +46,8 @@ learned_nets: [iresnet, psmnet]
 # nearest sampling (pixel (4i, 4j), the official demo's); PSMNet upsamples as the official guided demo
 # (align_corners=True on the final trilinear upsampling only), the setting the official weights expect.
 networks:
-  iresnet: {pipeline: iresnet, kwargs: {guide_mode: nearest}}
+  # guide_channels: all = the paper's whole volume, every correlation channel at its signed disparity
+  iresnet: {pipeline: iresnet, kwargs: {guide_mode: nearest, guide_channels: all}}
   psmnet: {pipeline: psmnet, kwargs: {guide_mode: nearest, align_corners: demo}}
   sgm: {pipeline: sgm}
   sgbm: {pipeline: opencv-sgbm}
@@ -552,7 +553,7 @@ profiles:
     data_root: ../shared/data
     defaults: {device: cpu, max_disp: 48}
     networks:
-      iresnet: {pipeline: iresnet-tiny, kwargs: {guide_mode: nearest}, eval_kwargs: {amp: true}}
+      iresnet: {pipeline: iresnet-tiny, kwargs: {guide_mode: nearest, guide_channels: all}, eval_kwargs: {amp: true}}
       # maxdisp: trained at 48, the synthetic pairs' range (12 bins at 1/4); null at evaluation, so
       # that each run searches its own max_disp (192 on KITTI): PSMNet's weights do not depend on it
       psmnet: {pipeline: psmnet-tiny, kwargs: {guide_mode: nearest, maxdisp: 48}, eval_kwargs: {amp: true, maxdisp: null}}
@@ -563,7 +564,7 @@ profiles:
     # fine-tunes. `gstereo reproduce --profile cpu --retrain` trains them again from the `sceneflow` recipe
     # (about 80 min on 2 cores); a recipe changed here no longer matches them, and they are trained instead.
     # the whole job from an empty results folder, as measured on the final tree (printed up front)
-    expected: {minutes: 8.5, minutes_without_real: 5.7, measured: "2026-12-21 on 2 idle cores (AMD EPYC, AVX2): 8 min 17 s / 5 min 37 s"}
+    expected: {minutes: 8.5, minutes_without_real: 7, measured: "2026-12-21 on 2 idle cores (AMD EPYC, AVX2): 8 min 30 s / 7 min 01 s"}
     shipped:
       iresnet: iresnet-tiny-source
       iresnet-gd-tr: iresnet-tiny-source-gd-tr

@@ -31,6 +31,9 @@ MODEL_KEYS = {"net", "weights", "train", "kwargs", "eval_kwargs"}
 TRAIN_KEYS = {"dataset", "guide", "init", "recipe", "density", "guidance"}
 NETWORK_KEYS = {"pipeline", "kwargs", "eval_kwargs"}
 # TrainConfig fields that do not change the trained weights (left out of the training id).
+# network options that act only on hints (how they reach the volume, which channels, c's units):
+# a training without hints gives the same weights whatever they are, so its id leaves them out
+HINT_ONLY_OPTIONS = ("guide_mode", "guide_channels", "c_units")
 _TRAIN_NOT_HASHED = ("out", "device", "resume", "num_workers", "save_every", "threads", "progress", "log_every")
 
 
@@ -463,6 +466,8 @@ class _Expander:
         if "device" in self.defaults:
             conf.setdefault("device", self.defaults["device"])
         hashed = {k: v for k, v in conf.items() if k not in _TRAIN_NOT_HASHED}
+        if guide == "none":  # the same weights whatever the network would do with hints
+            hashed["model_kwargs"] = {k: v for k, v in kwargs.items() if k not in HINT_ONLY_OPTIONS}
         hashed["init"] = f"train:{needs}" if needs else (self.weight_ids.get(t["init"]) if init else None) or init
         tid = stable_hash(hashed)
         conf["out"] = str(self.results_dir / "checkpoints" / tid)

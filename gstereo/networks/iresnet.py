@@ -13,7 +13,10 @@ Follows the Caffe original:
   = displacement c - 40 of the right map, so channels 40..0 hold disparities 0..40 at 1/4
   (0..160 px at full resolution) and channels 41..80 the negative ones; mean over feature
   channels, no activation, concatenated with conv_redir (1x1, 64). The guided modulation
-  (similarity form) weights only the 41 disparity channels, the 40 others keep weight 1;
+  (similarity form) weights the whole volume, as the paper's Sec. 3 writes it for an
+  H x W x (2D+1) correlation: every channel with its signed disparity, so at a hinted pixel the
+  negative-disparity channels are damped to ~0 (``guide_channels=all``, the default);
+  ``guide_channels=nonnegative`` weights only the 41 disparity channels, the 40 others keep weight 1;
 - disparity estimation (multi-scale): conv3 5x5/2 (256) .. conv6_1 (1024, 1/64), predictions at
   1/64 .. 1/1, each decoder level = conv(concat(skip, deconv, learned x2 upsampling of the
   coarser prediction)) without activation; skips conv5_1, conv4_1, conv3_1, conv2a, conv1a and
@@ -60,12 +63,12 @@ _LOSS_WEIGHTS = (0.2, 0.2, 0.2, 0.2, 0.2, 0.5, 1.0, 0.5, 0.5, 1.0)
 
 default_cfgs: Dict[str, Dict[str, Any]] = {
     "iresnet": dict(width=1.0, max_disp=192, corr_disp=40, fc_disp=20, corr_stride=4, refine_iters=2,
-                    guide_mode="nearest",
+                    guide_mode="nearest", guide_channels="all",
                     multiple=64, pad="bottom_right", mean=None, std=None, input_scale="1/255", mean_subtraction="per image, per channel",
                     loss_weights=_LOSS_WEIGHTS, train=_TRAIN, weights=None, sha256=None,
                     paper="Liang et al., CVPR 2018", source="leonzfa/iResNet (Caffe), re-implemented"),
     "iresnet-tiny": dict(width=0.25, max_disp=192, corr_disp=40, fc_disp=20, corr_stride=4, refine_iters=2,
-                         guide_mode="nearest",
+                         guide_mode="nearest", guide_channels="all",
                          multiple=64, pad="bottom_right", mean=None, std=None, input_scale="1/255", mean_subtraction="per image, per channel",
                          loss_weights=_LOSS_WEIGHTS, train=dict(_TRAIN, lr=1e-3, crop=(128, 256)),
                          weights=None, sha256=None,
@@ -93,10 +96,14 @@ def correlation1d(left: torch.Tensor, right: torch.Tensor, max_disp: int) -> tor
     return band_correlation(left, right, -max_disp, max_disp) / left.shape[1]
 
 
-def disparity_channels(max_disp: int) -> torch.Tensor:
+GUIDE_CHANNELS = ("all", "nonnegative")  # which correlation channels the modulation weights
+
+
+def disparity_channels(max_disp: int, signed: bool = False) -> torch.Tensor:
     """Disparity (px at the correlation's resolution) of channels 0..max_disp of
-    :func:`correlation1d`: ``max_disp - c``; channels above max_disp are negative disparities."""
-    return torch.arange(max_disp, -1, -1, dtype=torch.float32)
+    :func:`correlation1d`: ``max_disp - c``; ``signed``: of all 2 max_disp + 1 channels, the ones
+    above max_disp negative."""
+    return torch.arange(max_disp, -max_disp - 1 if signed else -1, -1, dtype=torch.float32)
 
 
 def warp(right: torch.Tensor, disp: torch.Tensor) -> torch.Tensor:
@@ -240,8 +247,12 @@ class IResNet(StereoNet):
         self.des = DES(ch, 2 * cfg["corr_disp"] + 1)
         self.mini = conv(ch["c1"], ch["mini"])  # compress_conv1a1b, shared by both views
         self.drs = DRS(ch, 2 * cfg["fc_disp"] + 1)
-        # disparity (px at 1/4 resolution, x4 at full resolution) of the modulated channels 0..corr_disp
-        self.register_buffer("corr_bins", disparity_channels(cfg["corr_disp"]), persistent=False)
+        if cfg["guide_channels"] not in GUIDE_CHANNELS:
+            raise GStereoError(f"iResNet guide_channels must be one of {', '.join(GUIDE_CHANNELS)}, "
+                               f"got {cfg['guide_channels']!r}")
+        # signed disparity (px at 1/4 resolution, x4 at full resolution) of the modulated channels
+        bins = disparity_channels(cfg["corr_disp"], signed=cfg["guide_channels"] == "all")
+        self.register_buffer("corr_bins", bins, persistent=False)
         msra_init(self)
         # NHWC weights make oneDNN run the whole net channels-last (a KITTI-size CPU forward of the tiny
         # preset: 0.73-0.75 of the time, benchmarks/bench_kernels.py); loading a checkpoint keeps the layout
@@ -256,9 +267,9 @@ class IResNet(StereoNet):
         return super().forward(left, right, hints, valid, k, c)
 
     def guide_correlation(self, corr, hints, valid, k: float, c: float) -> torch.Tensor:
-        """Modulate the (B, 81, H/4, W/4) correlation with full-resolution (B, 1, H, W) hints:
-        channels 0..40 (disparities 40..0 at 1/4) by :func:`gstereo.guidance.guide`, the 40
-        negative-disparity channels keep weight 1."""
+        """Modulate the (B, 81, H/4, W/4) correlation with full-resolution (B, 1, H, W) hints by
+        :func:`gstereo.guidance.guide`: every channel at its signed disparity 40..-40 (``all``), or
+        channels 0..40 only, the 40 negative-disparity channels keeping weight 1 (``nonnegative``)."""
         n = self.corr_bins.numel()
         matched = guide(corr[:, :n], hints, valid, self.cfg["corr_stride"], self.corr_bins, k=k, c=c,
                         kind="similarity", mode=self.cfg["guide_mode"])

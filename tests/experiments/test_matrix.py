@@ -212,3 +212,19 @@ def test_cpu_psmnet_trains_at_48_and_each_run_searches_its_range(tmp_path):
             pipe = build_pipeline(RunConfig(model=c["model"], model_kwargs=c["model_kwargs"], max_disp=c["max_disp"]))
             assert pipe.cfg["maxdisp"] == c["max_disp"]
     assert ranges["kitti15"] == {192} and ranges["synthetic"] == {48}
+
+
+def test_an_unguided_training_does_not_depend_on_hint_only_options(tmp_path):
+    """guide_mode, guide_channels and c_units act only on hints: two networks that differ in them train
+    to one id without hints, to two ids with them."""
+    import copy
+
+    cfg, name = with_profile(load_config(PACKAGED), "cpu")
+    ids = {}
+    for mode, channels in (("nearest", "all"), ("average", "nonnegative")):
+        c = copy.deepcopy(cfg)
+        c.data["networks"]["iresnet"]["kwargs"].update(guide_mode=mode, guide_channels=channels)
+        m = expand(c, name, tmp_path / "results", str(tmp_path / "none"))
+        ids[mode] = {t.model: tid for tid, t in m.trains.items()}
+    assert ids["nearest"]["iresnet"] == ids["average"]["iresnet"]
+    assert ids["nearest"]["iresnet-gd-tr"] != ids["average"]["iresnet-gd-tr"]

@@ -89,9 +89,12 @@ class TestIResNet:
     def test_feature_shifted_pair_peaks_and_is_modulated_at_the_true_disparity(self, mode):
         """1/4-resolution features of a pair shifted by d: the correlation peaks in channel 40 - d, the
         channel of disparity d, and hints of 4d full-resolution px modulate exactly that channel (weight
-        k) while the 40 negative-displacement channels keep weight 1."""
+        k); the 40 negative-displacement channels are damped with the whole volume (the paper's, default)
+        or keep weight 1 (``guide_channels=nonnegative``)."""
         torch.manual_seed(0)
-        m = create_model("iresnet-tiny", guide_mode=mode).eval()
+        m = create_model("iresnet-tiny", guide_mode=mode, guide_channels="nonnegative").eval()
+        whole = create_model("iresnet-tiny", guide_mode=mode).eval()
+        assert whole.cfg["guide_channels"] == "all"
         d = 7
         left = torch.randn(1, 32, 16, 128)
         right = torch.roll(left, -d, dims=-1)  # right(x - d) = left(x)
@@ -106,6 +109,13 @@ class TestIResNet:
         assert (w.argmax(0) == 40 - d).all()
         assert torch.allclose(w[40 - d], torch.full_like(w[0], 10.0))
         assert torch.equal(w[41:], torch.ones_like(w[41:]))
+        with torch.no_grad():
+            w_all = (whole.guide_correlation(corr, hints, torch.ones_like(hints), k=10.0, c=1.0) / corr)[0][:, :, 40 : 128 - 40 - d]
+        assert torch.allclose(w_all[:41], w[:41])  # the disparity channels alike
+        # channel 40 + j holds disparity -j: weight 10 exp(-(-j - d)^2 / (2 (1/4)^2)), ~0 for every j >= 1
+        assert float(w_all[41:].max()) < 1e-20
+        with pytest.raises(GStereoError, match="guide_channels"):
+            create_model("iresnet-tiny", guide_channels="some")
 
     def test_exception(self):
         with pytest.raises(GStereoError, match="guide_mode must be one of nearest, average, got 'bilinear'"):
