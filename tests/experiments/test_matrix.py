@@ -224,7 +224,7 @@ def test_an_unguided_training_does_not_depend_on_hint_only_options(tmp_path):
     for mode, channels in (("nearest", "all"), ("average", "nonnegative")):
         c = copy.deepcopy(cfg)
         c.data["networks"]["iresnet"]["kwargs"].update(guide_mode=mode, guide_channels=channels)
-        m = expand(c, name, tmp_path / "results", str(tmp_path / "none"))
+        m = expand(c, name, tmp_path / "results", str(tmp_path / "none"), retrain=True)
         ids[mode] = {t.model: tid for tid, t in m.trains.items()}
     assert ids["nearest"]["iresnet"] == ids["average"]["iresnet"]
     assert ids["nearest"]["iresnet-gd-tr"] != ids["average"]["iresnet-gd-tr"]
