@@ -30,10 +30,10 @@ ROW_KEYS = {"name", "model", "guide", "fusion", "flags", "ref", "run"}
 MODEL_KEYS = {"net", "weights", "train", "kwargs", "eval_kwargs"}
 TRAIN_KEYS = {"dataset", "guide", "init", "recipe", "density", "guidance"}
 NETWORK_KEYS = {"pipeline", "kwargs", "eval_kwargs"}
-# TrainConfig fields that do not change the trained weights (left out of the training id).
 # network options that act only on hints (how they reach the volume, which channels, c's units):
 # a training without hints gives the same weights whatever they are, so its id leaves them out
 HINT_ONLY_OPTIONS = ("guide_mode", "guide_channels", "c_units")
+# TrainConfig fields that do not change the trained weights (left out of the training id).
 _TRAIN_NOT_HASHED = ("out", "device", "resume", "num_workers", "save_every", "threads", "progress", "log_every")
 
 

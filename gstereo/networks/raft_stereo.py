@@ -31,7 +31,6 @@ from typing import Any, Dict, List, Mapping, Optional
 
 import torch
 import torch.nn as nn
-import torch.nn.functional as F
 
 from .. import guidance
 from ..errors import GStereoError
