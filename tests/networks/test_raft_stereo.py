@@ -17,21 +17,20 @@ from gstereo.networks.checkpoints import load_checkpoint
 TSV = Path(__file__).resolve().parents[3] / "shared" / "reference" / "raftstereo_checkpoint_keys.tsv"
 
 
+def _load_bench():
+    """benchmarks/bench_raft_reference.py: its seeded weights made the stored reference output."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_raft_reference.py"
+    spec = importlib.util.spec_from_file_location("bench_raft_reference", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def _released_layout(model: torch.nn.Module) -> dict:
     """Random weights in the released files' layout: an nn.DataParallel state dict (``module.``)."""
-    torch.manual_seed(1)
-    sd, by_storage = {}, {}
-    for k, v in model.state_dict().items():  # aliased keys (norm3 = downsample.1) keep one value, as saved
-        if v.data_ptr() not in by_storage:
-            if not v.is_floating_point():
-                w = v.clone()
-            elif k.endswith("running_var"):
-                w = 1.0 + torch.rand_like(v)  # a variance is positive
-            else:
-                w = 0.05 * torch.randn_like(v)
-            by_storage[v.data_ptr()] = w
-        sd["module." + k] = by_storage[v.data_ptr()]
-    return sd
+    return _load_bench().released_weights(model)
 
 
 class TestLayout:
