@@ -267,3 +267,46 @@ def test_middlebury_motorcycle_guided_bad2(shared_data):
     bad0 = _bad(sgm(left, right, ndisp), gt, valid, 2.0)
     bad1 = _bad(sgm(left, right, ndisp, hints, mask, k=10, c=1), gt, valid, 2.0)
     assert bad1 <= 0.65 * bad0, (bad0, bad1)  # issue 8 target
+
+
+class TestRSGMOptions:
+    """The options ``preset=rsgm`` is made of, one at a time."""
+
+    def test_feature_census_wrap_reads_the_neighbouring_rows(self):
+        gray = np.arange(5 * 6, dtype=np.uint8).reshape(5, 6) * 7 % 251
+        rep, wrap = census_transform(gray, (3, 3)), census_transform(gray, (3, 3), "wrap")
+        np.testing.assert_array_equal(rep[:, 1:-1], wrap[:, 1:-1])
+        assert (rep[1:-1, 0] != wrap[1:-1, 0]).any()
+        with pytest.raises(GStereoError, match="border"):
+            census_transform(gray, (3, 3), "mirror")
+
+    def test_feature_invalid_cost_and_edge_rows(self):
+        rng = np.random.default_rng(0)
+        c = census_transform(rng.integers(0, 256, (6, 10)).astype(np.uint8))
+        plain = hamming_cost(c, c, 4)
+        fixed = hamming_cost(c, c, 4, invalid_cost=12, edge_rows=2)
+        assert (fixed[:2] == 12).all() and (fixed[-2:] == 12).all()
+        assert fixed[2, 0, 1:].tolist() == [12, 12, 12] and fixed[2, 0, 0] == plain[2, 0, 0]
+        np.testing.assert_array_equal(fixed[2:-2, 3:], plain[2:-2, 3:])
+
+    def test_feature_truncated_modulation(self):
+        cost = np.full((1, 2, 6), 7, np.uint16)
+        g, m = np.full((1, 2), 2.3, np.float32), np.ones((1, 2), bool)
+        near, trunc = modulate_cost(cost, g, m), modulate_cost(cost, g, m, truncate=True)
+        w = 10 * (1 - np.exp(-(np.arange(6) - 2.3) ** 2 / 2))
+        np.testing.assert_array_equal(trunc[0, 0], np.trunc(7 * w))
+        np.testing.assert_array_equal(near[0, 0], np.rint(7 * w))
+
+    def test_feature_speckles_and_median_first(self):
+        from gstereo.sgm import SGMParams, speckles
+
+        disp = np.full((20, 20), 5.0, np.float32)
+        disp[3:5, 3:5] = 40.0  # a 4-pixel island
+        spots = speckles(disp, np.ones_like(disp, bool), 10, 1)
+        assert spots.sum() == 4 and spots[3:5, 3:5].all()
+        with pytest.raises(GStereoError, match="refine_order"):
+            SGMParams(refine_order="later")
+        with pytest.raises(GStereoError, match="invalid_cost"):
+            SGMParams(invalid_cost=-1)
+        with pytest.raises(GStereoError, match="p2_rounding"):
+            SGMParams(p2_rounding="floor")

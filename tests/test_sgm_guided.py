@@ -197,23 +197,27 @@ class TestGuidanceSurvivesPostProcessing:
 class TestRSGMPreset:
     def test_feature_values(self):
         p = preset_params("rsgm")
-        assert (p.P1, p.p2_min, p.p2_gamma, p.P2, p.uniqueness, p.subpixel_fit) == (11, 17, 0.5, 35, 0.95, "equiangular")
-        assert p.census == (5, 5) and p.paths == 8 and p.adaptive_p2
-        # rSGM's P2 = max(P2min, gamma - alpha |dI|): 35 on flat rows, 30 at a step of 10, 17 from 36 on
-        gray = np.array([[100, 100, 110, 146, 200]], np.uint8)
-        floor = p.P1 if p.p2_min is None else p.p2_min
-        p2 = p2_maps(gray, gray.shape, floor, p.P2, p.p2_gamma, np.float32)[0]  # left -> right
-        assert p2[0, 1:].tolist() == [35, 30, 17, 17]
-        assert preset_params("rsgm", P1=9).P1 == 9 and set(PRESETS) >= {"default", "rsgm"}
+        # what rSGM's wrapper executes (StereoSGMParams_t defaults), not what its callers pass
+        assert (p.P1, p.p2_min, p.p2_gamma, p.P2, p.uniqueness, p.subpixel_fit) == (7, 17, 0.25, 50, 1.0, "equiangular")
+        assert p.census == (5, 5) and p.paths == 8 and p.adaptive_p2 and p.p2_rounding == "trunc"
+        assert (p.invalid_cost, p.census_border, p.refine_order, p.right_view) == (12, "wrap", "median_first", "shared")
+        # P2 = max(P2min, trunc(gamma - alpha |dI|)): 50 flat, 47 at a step of 10 (47.5 truncated), 17 from 132 on
+        gray = np.array([[100, 100, 110, 146, 250]], np.uint8)
+        p2 = p2_maps(gray, gray.shape, p.p2_min, p.P2, p.p2_gamma, np.uint16, p.p2_rounding)[0]  # left -> right
+        assert p2[0, 1:].tolist() == [50, 47, 41, 24]
+        assert p2_maps(gray, gray.shape, p.p2_min, p.P2, p.p2_gamma, np.uint16)[0][0, 2] == 48  # nearest: 47.5 -> 48
+        b = preset_params("banz-noiseless")
+        assert (b.P1, b.P2, b.p2_gamma, b.p2_min) == (11, 35, 0.5, 17) and b.p2_rounding == "trunc"
+        assert preset_params("rsgm", P1=9).P1 == 9 and set(PRESETS) >= {"default", "rsgm", "banz-noiseless"}
 
     def test_feature_pipeline_and_record(self):
         pipe = create_pipeline("sgm", preset="rsgm")
-        assert pipe.describe()["preset"] == "rsgm" and pipe.describe()["params"]["uniqueness"] == 0.95
+        assert pipe.describe()["preset"] == "rsgm" and pipe.describe()["params"]["refine_order"] == "median_first"
         rec = run_split(RunConfig(dataset="synthetic", dataset_kwargs={"n": 1, "height": 48, "width": 96},
                                   model="sgm", model_kwargs={"preset": "rsgm"}, guide="test", max_disp=32),
                         results_dir=None, progress=False)
         assert rec["config"]["model_kwargs"]["preset"] == "rsgm" and rec["pipeline"]["preset"] == "rsgm"
-        assert rec["pipeline"]["params"]["P1"] == 11
+        assert rec["pipeline"]["params"]["P1"] == 7 and rec["pipeline"]["params"]["p2_rounding"] == "trunc"
 
     def test_exception(self):
         with pytest.raises(GStereoError, match="rsgm"):
@@ -243,11 +247,20 @@ class TestWTAOptions:
         assert winner_takes_all(S, False, uniqueness=0.97)[0][0, 2] == 0  # 100 <= 0.97 * 104
         assert not np.isnan(winner_takes_all(S, False)[0]).any()
 
+    def test_feature_visible_only_and_drop_zero(self):
+        S = np.full((1, 3, 4), 50, np.uint16)
+        S[0, :, 3] = 10  # d = 3 cheapest everywhere, but only visible from x = 3 on
+        S[0, :, 0] = 20
+        left, _ = winner_takes_all(S, False, visible_only=True)
+        assert left[0].tolist() == [0, 0, 0]
+        assert winner_takes_all(S, False)[0][0].tolist() == [3, 3, 3]
+        assert np.isnan(winner_takes_all(S, False, visible_only=True, drop_zero=True)[0]).all()
+
     def test_feature_general_kernel_equals_fused(self):
         rng = np.random.default_rng(4)
         S = rng.integers(0, 300, (6, 20, 9)).astype(np.uint16)
         l0, r0 = wta._wta(S, S, False, True)
-        l1, r1 = wta._wta_unique(S, S, False, True, False, np.float32(1.0))
+        l1, r1 = wta._wta_unique(S, S, False, True, False, np.float32(1.0), False, False)
         np.testing.assert_allclose(l1, l0, atol=1e-5)
         np.testing.assert_array_equal(r1, r0)
 

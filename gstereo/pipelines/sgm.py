@@ -44,8 +44,9 @@ class SGMPipeline(Pipeline):
 
 @PIPELINES.register("sgm")
 def make_sgm(preset: Optional[str] = None, **overrides: Any) -> SGMPipeline:
-    """Census SGM; ``preset`` names a :data:`gstereo.sgm.PRESETS` entry (``rsgm``: rSGM's
-    published settings), keyword arguments override :class:`gstereo.sgm.SGMParams` fields."""
+    """Census SGM; ``preset`` names a :data:`gstereo.sgm.PRESETS` entry (``rsgm``: what rSGM
+    executes; ``banz-noiseless``: the penalties its callers pass), keyword arguments override
+    :class:`gstereo.sgm.SGMParams` fields."""
     if isinstance(overrides.get("census"), list):
         overrides["census"] = tuple(overrides["census"])
     return SGMPipeline(_params(preset, overrides), preset)

@@ -13,7 +13,8 @@ Guidance survives the post-processing: by default the right-view map of the LR c
 its own SGM, guided by the hints moved to the right view (:func:`right_view_disparity`), and
 pixels that agree with their nearest hint (up to 6 px away) pass the check
 (``SGMParams.protect_hints``); both chosen leave-one-dataset-out
-(``benchmarks/bench_sgm_guided.py``). ``PRESETS["rsgm"]`` holds rSGM's published settings.
+(``benchmarks/bench_sgm_guided.py``). ``PRESETS["rsgm"]`` is what rSGM executes in the VPP
+reference (``benchmarks/bench_rsgm_reference.py``).
 
 The hot loops are numba ``@njit(cache=True)`` (first call compiles, about 10-20 s, then cached).
 Each thread keeps the two volumes of its last call (cost and forward sum, about 240 MB at
@@ -34,8 +35,8 @@ import numpy as np
 
 from ..errors import GStereoError
 from ..hints import check_hints
-from .aggregate import _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, p2_maps
-from .census import census_transform
+from .aggregate import P2_ROUNDINGS, _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, p2_maps
+from .census import BORDERS, census_transform
 from .cost import hamming_cost
 from .modulate import Modulation, hints_to_right, modulate_cost, modulation_plan, right_view_plan
 from .refine import agrees_with_hints, fill_invalid, lr_check
@@ -43,6 +44,7 @@ from .wta import FITS, winner_takes_all
 
 
 RIGHT_VIEWS = ("own", "shared")
+REFINE_ORDERS = ("check_first", "median_first")
 
 
 @dataclass(frozen=True)
@@ -50,40 +52,60 @@ class SGMParams:
     """SGM settings. Penalties are in the cost's units (census: Hamming bits).
 
     census: (height, width) census window, odd x odd, <= 64 neighbours (rSGM: 5x5).
+    census_border: ``replicate`` or ``wrap`` (rSGM's SSE census, see :func:`census_transform`;
+    with invalid_cost, its top and bottom rows of half a window then cost invalid_cost).
     P1: penalty of a 1 px disparity step. P2: penalty of a larger jump.
     adaptive_p2: P2 -> max(p2_min, P2 - p2_gamma * |I(p) - I(p - r)|) (rSGM's form, where P2 is
     its gamma and p2_gamma its alpha), needs the gray image. p2_min: that floor (None = P1).
+    p2_rounding: ``nearest`` or ``trunc`` (rSGM) to integer penalties. cost_rounding: the same
+    for the guided (modulated) integer costs (the VPP reference's rSGM: ``trunc``).
+    invalid_cost: the cost of candidates whose right pixel is outside the image (rSGM: 12);
+    None repeats the largest visible disparity's cost.
     paths: 4 or 8 scanline directions. subpixel: sub-pixel refinement of the WTA minimum with
     subpixel_fit ``parabola`` or ``equiangular`` (rSGM). uniqueness: keep a winner only if its
     cost is <= uniqueness x the runner-up's, unless the runner-up is its neighbour (rSGM: 0.95;
     1 = off).
+    wta_visible: the left WTA of pixel x chooses among d <= x only (rSGM). wta_drop_zero: a
+    winner at d = 0 is invalid (rSGM's sub-pixel step marks it).
     lr_check / lr_tol: left-right consistency (px). right_view: the map it checks against:
     ``own`` = SGM run on the right image with the hints moved to the right view (guided as the
     left one is); ``shared`` = read from the left volume (``S_R(x, d) = S_L(x + d, d)``, rSGM's
     and OpenCV's way, half the work).
     protect_hints: pixels within lr_tol px of the nearest hint, when that hint is at most
     protect_radius px away (0: the hinted pixels only), pass the check.
+    speckle_size / speckle_diff: connected regions (4-neighbours differing by <= speckle_diff px)
+    of at most speckle_size valid pixels become invalid (``cv2.filterSpeckles``; 0 = off).
     fill: fill LR-invalid pixels along the row with the background (smaller) neighbour so every
-    pixel has a value. median: median filter size on the output (0 or 1 = off; 3 or 5).
+    pixel has a value. median: median filter size (0 or 1 = off; 3 or 5), on the output
+    (refine_order ``check_first``) or on both views' maps before the LR check (``median_first``, rSGM).
     """
 
     census: Tuple[int, int] = (5, 5)
+    census_border: str = "replicate"
     P1: float = 7.0
     P2: float = 100.0
     adaptive_p2: bool = True
     p2_gamma: float = 1.0
     p2_min: Optional[float] = None
+    p2_rounding: str = "nearest"
+    cost_rounding: str = "nearest"
+    invalid_cost: Optional[int] = None
     paths: int = 8
     subpixel: bool = True
     subpixel_fit: str = "parabola"
     uniqueness: float = 1.0
+    wta_visible: bool = False
+    wta_drop_zero: bool = False
     lr_check: bool = True
     lr_tol: float = 1.0
     right_view: str = "own"
     protect_hints: bool = True
     protect_radius: int = 6
+    speckle_size: int = 0
+    speckle_diff: float = 10.0
     fill: bool = True
     median: int = 3
+    refine_order: str = "check_first"
 
     def __post_init__(self):
         if self.paths not in (4, 8):
@@ -102,6 +124,17 @@ class SGMParams:
             raise GStereoError(f"SGM subpixel_fit must be one of {', '.join(FITS)}, got {self.subpixel_fit!r}")
         if not 0 < self.uniqueness <= 1:
             raise GStereoError(f"SGM uniqueness must be in (0, 1], got {self.uniqueness}")
+        if self.census_border not in BORDERS:
+            raise GStereoError(f"SGM census_border must be one of {', '.join(BORDERS)}, got {self.census_border!r}")
+        for key in ("p2_rounding", "cost_rounding"):
+            if getattr(self, key) not in P2_ROUNDINGS:
+                raise GStereoError(f"SGM {key} must be one of {', '.join(P2_ROUNDINGS)}, got {getattr(self, key)!r}")
+        if self.refine_order not in REFINE_ORDERS:
+            raise GStereoError(f"SGM refine_order must be one of {', '.join(REFINE_ORDERS)}, got {self.refine_order!r}")
+        if self.invalid_cost is not None and not (isinstance(self.invalid_cost, int) and 0 <= self.invalid_cost <= 65535):
+            raise GStereoError(f"SGM invalid_cost must be an integer in [0, 65535] or null, got {self.invalid_cost!r}")
+        if self.speckle_size < 0 or self.speckle_diff < 0:
+            raise GStereoError(f"SGM speckle_size and speckle_diff must be >= 0, got {self.speckle_size}, {self.speckle_diff}")
         if self.right_view not in RIGHT_VIEWS:
             raise GStereoError(f"SGM right_view must be one of {', '.join(RIGHT_VIEWS)}, got {self.right_view!r}")
 
@@ -112,14 +145,24 @@ class SGMParams:
 
 
 #: Named settings (``--model-opt preset=NAME``); explicit options override them.
-#: ``rsgm``: rSGM (Spangenberg et al. 2014, the code the paper ran) as a public wrapper sets it:
-#: census 5x5, P1 = 11, P2 = max(P2min = 17, gamma = 35 - alpha = 0.5 * |dI|), uniqueness 0.95,
-#: equiangular sub-pixel, right view read from the same volume. gstereo's hint protection
-#: (not part of rSGM) stays on; ``protect_hints=false`` turns it off.
+#: ``rsgm``: what rSGM (Spangenberg et al. 2014, the code the paper ran) executes as the VPP
+#: reference calls it (bartn8/stereo-vision's ``pyrSGM`` under bartn8/vppstereo's
+#: ``compute_rsgm``): its wrapper builds the SGM object from ``StereoSGMParams_t``'s defaults and
+#: never applies the penalties passed to it, so P1 = 7, P2 = max(17, trunc(50 - 0.25 |dI|)),
+#: invalid disparities cost 12, the uniqueness result is overwritten (no effect), equiangular
+#: sub-pixel, the right view from the same volume, the median on both maps before the LR check,
+#: speckles (200 px, 10 px apart) removed. Aggregated costs equal the reference's on interior
+#: cells (``benchmarks/bench_rsgm_reference.py``). ``banz-noiseless``: the same with the
+#: penalties the callers pass (Banz et al.'s noiseless set: P1 = 11, P2 = max(17, 35 - 0.5 |dI|)).
+#: gstereo's hint protection (not part of rSGM) stays on; ``protect_hints=false`` turns it off.
+_RSGM = dict(census=(5, 5), census_border="wrap", invalid_cost=12, P1=7.0, P2=50.0, p2_gamma=0.25, p2_min=17.0,
+             adaptive_p2=True, p2_rounding="trunc", cost_rounding="trunc", paths=8, uniqueness=1.0, wta_visible=True,
+             wta_drop_zero=True, subpixel_fit="equiangular", right_view="shared", refine_order="median_first", median=3,
+             speckle_size=200, speckle_diff=10.0)
 PRESETS: Dict[str, Dict] = {
     "default": {},
-    "rsgm": dict(census=(5, 5), P1=11.0, P2=35.0, p2_gamma=0.5, p2_min=17.0, adaptive_p2=True, paths=8,
-                 uniqueness=0.95, subpixel_fit="equiangular", right_view="shared"),
+    "rsgm": _RSGM,
+    "banz-noiseless": {**_RSGM, "P1": 11.0, "P2": 35.0, "p2_gamma": 0.5},
 }
 
 
@@ -177,14 +220,16 @@ def _disparities(
     vol, vmax = _volume(cost, params, cost_max)
     vol = np.ascontiguousarray(vol)
     floor = params.P1 if params.p2_min is None else params.p2_min
-    p2 = p2_maps(gray if params.adaptive_p2 else None, vol.shape[:2], floor, params.P2, params.p2_gamma, vol.dtype)
+    p2 = p2_maps(gray if params.adaptive_p2 else None, vol.shape[:2], floor, params.P2, params.p2_gamma, vol.dtype,
+                 params.p2_rounding)
     A = _buffer("sum_a", vol.shape, vol.dtype)
-    if params.subpixel_fit == "parabola" and params.uniqueness >= 1:
+    if params.subpixel_fit == "parabola" and params.uniqueness >= 1 and not (params.wta_visible or params.wta_drop_zero):
         # The WTA fused into the path sweeps (the two path chains run on two threads; one volume
         # less to write and read back); the general WTA below serves the other sub-pixel fits.
         return aggregate_wta(vol, params.P1, p2, params.paths, params.subpixel, vmax, A)
     A, B = aggregate_halves(vol, params.P1, p2, params.paths, vmax, (A, _buffer("sum_b", vol.shape, vol.dtype)))
-    return winner_takes_all(A, params.subpixel, B, params.subpixel_fit, params.uniqueness)
+    return winner_takes_all(A, params.subpixel, B, params.subpixel_fit, params.uniqueness, params.wta_visible,
+                            params.wta_drop_zero)
 
 
 def sgm_from_cost(
@@ -221,16 +266,22 @@ def sgm_from_cost(
     t = time.perf_counter()
     left, shared = _disparities(cost, params, gray, cost_max)
     t2 = time.perf_counter()
+    check = shared if right is None else right
+    first = params.refine_order == "median_first" and params.median > 1
+    if first:  # rSGM: both views' maps filtered, then checked
+        left, check = _median(left, params.median), _median(check, params.median)
     ok = np.isfinite(left)
     if params.lr_check:
-        ok = lr_check(left, shared if right is None else right, params.lr_tol)
+        ok = lr_check(left, check, params.lr_tol)
         if params.protect_hints and hint_mask is not None:
             ok |= agrees_with_hints(left, hints, hint_mask, params.protect_radius, params.lr_tol, where=~ok)
+    if params.speckle_size > 0:
+        ok &= ~speckles(left, ok, params.speckle_size, params.speckle_diff)
     if not ok.all():
         left = fill_invalid(left, ok) if params.fill else np.where(ok, left, np.float32(np.nan))
         if params.fill:
             left = np.nan_to_num(left, nan=0.0)
-    if params.median > 1:
+    if params.median > 1 and not first:
         left = cv2.medianBlur(left, params.median)
     t3 = time.perf_counter()
     if timings is not None:
@@ -238,18 +289,43 @@ def sgm_from_cost(
     return left.astype(np.float32, copy=False)
 
 
+def _median(disp: np.ndarray, size: int) -> np.ndarray:
+    """(H, W) float32 px median-filtered; NaN (invalid) pixels take part as -1 and stay NaN."""
+    bad = ~np.isfinite(disp)
+    out = cv2.medianBlur(np.where(bad, np.float32(-1), disp).astype(np.float32), size)
+    return np.where(out < 0, np.float32(np.nan), out)
+
+
+def speckles(disp: np.ndarray, valid: np.ndarray, max_size: int, max_diff: float) -> np.ndarray:
+    """(H, W) bool: valid pixels in 4-connected regions (neighbours <= ``max_diff`` px apart, on
+    the integer part of the disparity) of at most ``max_size`` pixels (``cv2.filterSpeckles``)."""
+    d = np.where(valid & np.isfinite(disp), np.floor(np.nan_to_num(disp, nan=-1.0)), -1).astype(np.int16)
+    kept = d.copy()
+    cv2.filterSpeckles(kept, -1, int(max_size), int(max_diff))
+    return (kept == -1) & (d != -1)
+
+
 def census_cost(
     left: np.ndarray, right: np.ndarray, max_disp: int, window: Tuple[int, int] = (5, 5),
-    out: Optional[np.ndarray] = None, modulation: Optional[Modulation] = None,
+    out: Optional[np.ndarray] = None, modulation: Optional[Modulation] = None, invalid_cost: Optional[int] = None,
+    border: str = "replicate",
 ) -> Tuple[np.ndarray, np.ndarray]:
     """Gray left image and (H, W, max_disp) uint16 census Hamming cost of a stereo pair
-    (written into ``out`` when given; guided by ``modulation`` when given, as it is written)."""
+    (written into ``out`` when given; guided by ``modulation`` when given, as it is written;
+    ``invalid_cost`` as :func:`hamming_cost`, ``border`` as :func:`census_transform`)."""
     gl, gr = to_gray(left), to_gray(right)
     if gl.shape != gr.shape:
         raise GStereoError(f"left {left.shape} and right {right.shape} images differ in size")
     if not 2 <= int(max_disp) <= gl.shape[1]:
         raise GStereoError(f"max_disp must be in [2, image width {gl.shape[1]}], got {max_disp}")
-    return gl, hamming_cost(census_transform(gl, window), census_transform(gr, window), int(max_disp), out, modulation)
+    cl, cr = census_transform(gl, window, border), census_transform(gr, window, border)
+    edge_rows = window[0] // 2 if border == "wrap" else 0  # rSGM computes no census there
+    return gl, hamming_cost(cl, cr, int(max_disp), out, modulation, invalid_cost, edge_rows)
+
+
+def _cost_bound(params: SGMParams) -> float:
+    """The largest unguided census cost: the window's bits, or the invalid candidates' cost."""
+    return float(max(params.census[0] * params.census[1] - 1, params.invalid_cost or 0))
 
 
 def _flip(a: np.ndarray) -> np.ndarray:
@@ -269,19 +345,22 @@ def right_view_disparity(
     ``penalty_image``: the right image the adaptive P2 reads (default ``right``).
     Returns: (H, W) float32 px on the right image's grid (before any median), NaN where not unique.
     """
+    params = params or SGMParams()
     guided = hints is not None and hint_mask is not None and bool(hint_mask.any())
-    plan = modulation_plan(hints, hint_mask, k, c) if guided else None
-    return _right_view(left, right, max_disp, plan, params or SGMParams(), out, penalty_image)
+    plan = (modulation_plan(hints, hint_mask, k, c)._replace(truncate=params.cost_rounding == "trunc")
+            if guided else None)
+    return _right_view(left, right, max_disp, plan, params, out, penalty_image)
 
 
 def _right_view(left, right, max_disp: int, plan: Optional[Modulation], params: SGMParams,
                 out: Optional[np.ndarray], penalty_image: Optional[np.ndarray]) -> np.ndarray:
     """:func:`right_view_disparity` from the left view's :class:`Modulation` plan (or None)."""
-    bound = params.census[0] * params.census[1] - 1
+    bound = _cost_bound(params)
     if plan is not None:
         plan = right_view_plan(plan)
         bound *= max(1.0, float(plan.k))
-    gray, cost = census_cost(_flip(right), _flip(left), max_disp, params.census, out, plan)
+    gray, cost = census_cost(_flip(right), _flip(left), max_disp, params.census, out, plan, params.invalid_cost,
+                             params.census_border)
     if penalty_image is not None:
         gray = _flip(to_gray(penalty_image))
     return _flip(_disparities(cost, params, gray, np.ceil(bound))[0])
@@ -323,19 +402,20 @@ def sgm(
         check_hints(hints, hint_mask, (H, W))
         hint_mask = hint_mask.astype(bool, copy=False)
     g, m = (hints, hint_mask) if guided else (None, None)
-    plan = modulation_plan(hints, hint_mask, k, c) if guided else None  # the weights of both views
+    plan = (modulation_plan(hints, hint_mask, k, c)._replace(truncate=params.cost_rounding == "trunc")
+            if guided else None)  # the weights of both views
     tp = time.perf_counter()
     disp_r = None
     if params.lr_check and params.right_view == "own":  # first: it reuses the cost buffer
         disp_r = _right_view(left, right, max_disp, plan, params, buf,
                              penalty_images[1] if penalty_images is not None else None)
     t1 = time.perf_counter()
-    gray, cost = census_cost(left, right, max_disp, params.census, buf, plan)  # modulated as written
+    gray, cost = census_cost(left, right, max_disp, params.census, buf, plan, params.invalid_cost,  # modulated as written
+                             params.census_border)
     if penalty_images is not None:
         gray = to_gray(penalty_images[0])
     t2 = time.perf_counter()
-    bits = params.census[0] * params.census[1] - 1  # Hamming costs are <= bits, times <= k if guided
-    bound = bits * max(1.0, float(k)) if guided else bits
+    bound = _cost_bound(params) * (max(1.0, float(k)) if guided else 1.0)  # times <= k where guided
     out = sgm_from_cost(cost, params, gray, timings, np.ceil(bound), disp_r, g, m)
     if timings is not None:
         timings.update(modulate=tp - t0, right_view=t1 - tp, census_cost=t2 - t1)
@@ -345,5 +425,5 @@ def sgm(
 __all__ = [
     "SGMParams", "PRESETS", "RIGHT_VIEWS", "preset_params", "sgm", "right_view_disparity", "hints_to_right",
     "sgm_from_cost", "modulate_cost", "modulation_plan", "Modulation", "census_transform", "hamming_cost", "census_cost", "aggregate", "aggregate_halves", "aggregate_numpy", "aggregate_wta", "p2_maps", "winner_takes_all", "lr_check",
-    "fill_invalid", "agrees_with_hints", "to_gray", "clear_workspace",
+    "fill_invalid", "agrees_with_hints", "speckles", "to_gray", "clear_workspace",
 ]

@@ -31,26 +31,32 @@ from numba.np.numpy_support import as_dtype
 from ..errors import GStereoError
 from .wta import wta_pixel, wta_pixel_keys
 
+P2_ROUNDINGS = ("nearest", "trunc")
+
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
 
 
 def p2_maps(
-    gray: Optional[np.ndarray], shape, P1: float, P2: float, gamma: float, dtype
+    gray: Optional[np.ndarray], shape, P1: float, P2: float, gamma: float, dtype, rounding: str = "nearest",
 ) -> np.ndarray:
     """Per-pixel, per-direction P2: ``max(P1, P2 - gamma * |I(p) - I(p - r)|)`` (rSGM's
     gradient-adaptive form), or the constant ``P2`` when ``gray`` is None.
 
-    Returns: (8, H, W) of ``dtype`` (integer dtypes are rounded), ordered as :data:`DIRECTIONS`.
+    ``rounding`` (integer dtypes): ``nearest`` (half to even) or ``trunc``, rSGM's executed
+    ``(sint32)(gamma - alpha * |dI|)`` in float32, truncated before the floor ``P1`` applies.
+    Returns: (8, H, W) of ``dtype``, ordered as :data:`DIRECTIONS`.
     """
     H, W = shape
+    if rounding not in P2_ROUNDINGS:
+        raise GStereoError(f"P2 rounding must be one of {', '.join(P2_ROUNDINGS)}, got {rounding!r}")
     if gray is None:
         return np.full((8, H, W), P2, dtype=dtype)
     if gray.shape != (H, W):
         raise GStereoError(f"gray {gray.shape} does not match {(H, W)}")
     out = np.empty((8, H, W), dtype)
-    _p2_adaptive(np.ascontiguousarray(gray), np.array(DIRECTIONS), float(P1), float(P2), float(gamma),
-                 bool(np.issubdtype(dtype, np.integer)), out)
+    mode = P2_ROUNDINGS.index(rounding) + 1 if np.issubdtype(dtype, np.integer) else 0
+    _p2_adaptive(np.ascontiguousarray(gray), np.array(DIRECTIONS), float(P1), float(P2), float(gamma), mode, out)
     return out
 
 
@@ -90,17 +96,23 @@ def _prefetch(typingctx, arr, i, j, k):
 
 
 @njit(cache=True, parallel=True)
-def _p2_adaptive(gray, dirs, P1, P2, gamma, rounding, out):
+def _p2_adaptive(gray, dirs, P1, P2, gamma, mode, out):
+    """mode 0: as computed (float dtypes), 1: rounded half to even, 2: float32, truncated, floored."""
     H, W = gray.shape
     ref = out[0, 0, 0]
+    g32, a32, f32 = np.float32(P2), np.float32(gamma), np.float32(P1)
     for r in prange(8):  # one direction per thread at a time
         dy, dx = dirs[r, 0], dirs[r, 1]
         for y in range(H):
             yp = min(max(y - dy, 0), H - 1)  # the border replicates (its P2 is never used)
             for x in range(W):
                 xp = min(max(x - dx, 0), W - 1)
+                if mode == 2:
+                    t = np.trunc(g32 - a32 * np.float32(abs(np.int32(gray[y, x]) - np.int32(gray[yp, xp]))))
+                    out[r, y, x] = _cast(max(f32, t), ref)
+                    continue
                 v = max(P1, P2 - gamma * abs(float(gray[y, x]) - float(gray[yp, xp])))
-                out[r, y, x] = _cast(np.rint(v) if rounding else v, ref)
+                out[r, y, x] = _cast(np.rint(v) if mode == 1 else v, ref)
 
 
 STORE, ADD, WTA = 0, 1, 2  # what a sweep does with its partial sum: write it, add it, add it + WTA

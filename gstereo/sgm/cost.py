@@ -27,7 +27,7 @@ def popcount64(v: np.uint64) -> np.uint64:
 
 
 @njit(cache=True, parallel=True)
-def _hamming(cl, cr, D, out, index, base, win, k):
+def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, rounding):
     H, W = cl.shape
     guided = index.shape[0] > 0
     imax = np.float32(65535.0)
@@ -39,22 +39,22 @@ def _hamming(cl, cr, D, out, index, base, win, k):
             rev[np.uint64(W - 1 - x)] = cr[y, x]
         for x in range(W):
             a = cl[y, x]
-            n = min(D, x + 1)
+            n = min(D, x + 1) if edge_rows <= y < H - edge_rows else 0
             b = W - 1 - x
             for d in range(n):
                 out[y, x, d] = np.uint16(popcount64(a ^ rev[np.uint64(b + d)]))
-            edge = out[y, x, n - 1]
+            edge = out[y, x, n - 1] if invalid < 0 else np.uint16(invalid)
             for d in range(n, D):
                 out[y, x, d] = edge
             if guided and index[y, x] >= 0:  # the row is still in L1
                 i = index[y, x]
-                apply_row(out[y, x], base[i], win[i], k, imax, True)
+                apply_row(out[y, x], base[i], win[i], k, imax, rounding)
     return out
 
 
 def hamming_cost(
     census_left: np.ndarray, census_right: np.ndarray, max_disp: int, out: Optional[np.ndarray] = None,
-    modulation: Optional[Modulation] = None,
+    modulation: Optional[Modulation] = None, invalid_cost: Optional[int] = None, edge_rows: int = 0,
 ) -> np.ndarray:
     """Census Hamming cost volume.
 
@@ -65,11 +65,15 @@ def hamming_cost(
             the page faults of a fresh 100 MB volume).
         modulation: hint weights (:func:`gstereo.sgm.modulate.modulation_plan`) applied to each
             hinted row as it is written: the result equals ``modulate_cost`` of the plain cost.
+        invalid_cost: the cost where ``x - d < 0`` (rSGM: 12, half of the 24 bits); None
+            repeats the cost of the largest visible disparity.
+        edge_rows: with ``invalid_cost``, that many rows at the top and at the bottom cost
+            ``invalid_cost`` everywhere (rSGM: the 2 rows where its 5x5 census is not computed).
 
     Returns:
         (H, W, D) uint16 cost ``C[y, x, d] = popcount(L[y, x] ^ R[y, x - d])``. Where ``x - d < 0``
-        the right pixel is clamped to column 0 (the cost of the largest visible disparity is
-        repeated), a neutral value: a large constant there biases the aggregation.
+        the right pixel is clamped to column 0 by default (the cost of the largest visible
+        disparity is repeated), a neutral value: a large constant there biases the aggregation.
     """
     if census_left.shape != census_right.shape or census_left.ndim != 2:
         raise GStereoError(f"census codes must be two equal (H, W) maps, got {census_left.shape} and {census_right.shape}")
@@ -77,17 +81,22 @@ def hamming_cost(
         raise GStereoError(f"census codes must be uint64, got {census_left.dtype} and {census_right.dtype}")
     if int(max_disp) < 2:
         raise GStereoError(f"max_disp must be >= 2, got {max_disp}")
+    if invalid_cost is not None and not 0 <= invalid_cost <= 65535:
+        raise GStereoError(f"invalid_cost must be in [0, 65535], got {invalid_cost}")
+    invalid = -1 if invalid_cost is None else int(invalid_cost)
+    edge_rows = 0 if invalid_cost is None else max(0, int(edge_rows))
     shape = census_left.shape + (int(max_disp),)
     if out is None:
         out = np.empty(shape, np.uint16)
     elif out.shape != shape or out.dtype != np.uint16 or not out.flags.c_contiguous:
         raise GStereoError(f"out must be a C-contiguous {shape} uint16 array, got {out.shape} {out.dtype}")
     if modulation is None:
-        return _hamming(census_left, census_right, int(max_disp), out, _NO_INDEX, _NO_BASE, _NO_WIN, np.float32(1))
+        return _hamming(census_left, census_right, int(max_disp), out, _NO_INDEX, _NO_BASE, _NO_WIN, np.float32(1),
+                       invalid, edge_rows, 1)
     if modulation.index.shape != census_left.shape:
         raise GStereoError(f"modulation for {modulation.index.shape} does not match the census codes {census_left.shape}")
     return _hamming(census_left, census_right, int(max_disp), out, modulation.index, modulation.base, modulation.win,
-                    modulation.k)
+                    modulation.k, invalid, edge_rows, 2 if modulation.truncate else 1)
 
 
 _NO_INDEX, _NO_BASE, _NO_WIN = np.empty((0, 0), np.int32), np.empty(0, np.int64), np.empty((0, 1), np.float32)

@@ -31,7 +31,8 @@ class Modulation(NamedTuple):
     index: (H, W) int32, the number i of the hint each pixel takes (-1: none); ys, xs: int64, the
     pixels with a hint, in raster order; per hint i: g (N,) float32 its disparity (px), base (N,)
     int64 the first bin of its window, win (N, n) float32 the weights of bins base .. base + n - 1;
-    k: float32 the weight of every other bin.
+    k: float32 the weight of every other bin; truncate: integer costs are truncated (the VPP
+    reference's rSGM) instead of rounded to nearest.
     """
 
     index: np.ndarray
@@ -41,6 +42,7 @@ class Modulation(NamedTuple):
     base: np.ndarray
     win: np.ndarray
     k: np.float32
+    truncate: bool = False
 
 
 def modulation_plan(hints: np.ndarray, hint_mask: np.ndarray, k: float = 10.0, c: float = 1.0) -> Modulation:
@@ -80,7 +82,7 @@ def right_view_plan(plan: Modulation) -> Modulation:
 
 def modulate_cost(
     cost: np.ndarray, hints: np.ndarray, hint_mask: np.ndarray, k: float = 10.0, c: float = 1.0,
-    inplace: bool = False,
+    inplace: bool = False, truncate: bool = False,
 ) -> np.ndarray:
     """Apply ``G = [1 - v + v k (1 - exp(-(d - g)^2 / 2c^2))] * C`` at the hinted pixels.
 
@@ -88,7 +90,8 @@ def modulate_cost(
         cost: (H, W, D) dissimilarity (float32 or unsigned integer), bin d = disparity d px.
         hints: (H, W) hint disparities (px); hint_mask: (H, W) bool.
         k: gain (unitless); c: Gaussian width (px).
-        inplace: write into ``cost`` instead of a copy.
+        inplace: write into ``cost`` instead of a copy. truncate: integer costs truncated, not
+            rounded to nearest.
 
     Returns:
         A new (with ``inplace``, the same) (H, W, D) volume of the cost's dtype; integer costs
@@ -101,10 +104,10 @@ def modulate_cost(
     if hints.shape != cost.shape[:2] or hint_mask.shape != cost.shape[:2]:
         raise GStereoError(f"hints {hints.shape} / mask {hint_mask.shape} do not match the cost {cost.shape}")
     out = cost if inplace else cost.copy()
-    plan = modulation_plan(hints, hint_mask, k, c)
+    plan = modulation_plan(hints, hint_mask, k, c)._replace(truncate=truncate)
     integer = bool(np.issubdtype(cost.dtype, np.integer))
     imax = np.float32(np.iinfo(cost.dtype).max if integer else np.inf)
-    _apply(out, plan.index, plan.ys, plan.xs, plan.base, plan.win, plan.k, imax, integer)
+    _apply(out, plan.index, plan.ys, plan.xs, plan.base, plan.win, plan.k, imax, (2 if plan.truncate else 1) if integer else 0)
     return out
 
 
@@ -117,8 +120,8 @@ def _apply(cost, index, ys, xs, base, win, k, imax, integer):
 
 @njit(cache=True, inline="always")
 def apply_row(row, base, win, k, imax, integer):
-    """row[d] *= weight (float32; rounded and saturated for integer costs), the weight of bin d
-    being win[d - base] inside the window, k outside."""
+    """row[d] *= weight (float32; for integer costs, ``integer`` 1 rounds to nearest, 2 truncates,
+    and both saturate), the weight of bin d being win[d - base] inside the window, k outside."""
     D = row.shape[0]
     lo, hi = min(base, D), min(base + win.shape[0], D)
     for d in range(lo):
@@ -132,7 +135,9 @@ def apply_row(row, base, win, k, imax, integer):
 @njit(cache=True, inline="always")
 def _scaled(c, w, imax, integer):
     v = np.float32(c) * w
-    return min(np.rint(v), imax) if integer else v
+    if integer == 0:
+        return v
+    return min(np.rint(v) if integer == 1 else np.trunc(v), imax)
 
 
 def hints_to_right(hints: np.ndarray, hint_mask: np.ndarray):

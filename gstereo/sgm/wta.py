@@ -112,7 +112,7 @@ def _offset(a, b, c, equiangular):
 
 
 @njit(cache=True, fastmath=True, parallel=True)
-def _wta_unique(S, S2, two, subpixel, equiangular, uniqueness):
+def _wta_unique(S, S2, two, subpixel, equiangular, uniqueness, visible, drop_zero):
     H, W, D = S.shape
     left = np.empty((H, W), np.float32)
     right = np.empty((H, W), np.float32)
@@ -124,13 +124,13 @@ def _wta_unique(S, S2, two, subpixel, equiangular, uniqueness):
                 s[x, d] = np.float32(S[y, x, d] + S2[y, x, d]) if two else np.float32(S[y, x, d])
         for x in range(W):
             b, bd, sb, sd = np.float32(np.inf), 0, np.float32(np.inf), 0
-            for d in range(D):
+            for d in range(min(D, x + 1) if visible else D):
                 v = s[x, d]
                 if v < b:
                     sb, sd, b, bd = b, bd, v, d
                 elif v < sb:
                     sb, sd = v, d
-            if b > uniqueness * sb and abs(bd - sd) >= 2:
+            if (b > uniqueness * sb and abs(bd - sd) >= 2) or (drop_zero and bd == 0):
                 left[y, x] = nan
                 continue
             f = np.float32(bd)
@@ -154,7 +154,7 @@ FITS = ("parabola", "equiangular")
 
 def winner_takes_all(
     S: np.ndarray, subpixel: bool = True, S2: Optional[np.ndarray] = None,
-    fit: str = "parabola", uniqueness: float = 1.0,
+    fit: str = "parabola", uniqueness: float = 1.0, visible_only: bool = False, drop_zero: bool = False,
 ) -> Tuple[np.ndarray, np.ndarray]:
     """Disparities of minimum aggregated cost.
 
@@ -168,6 +168,9 @@ def winner_takes_all(
         uniqueness: a winner is kept only if its cost is <= ``uniqueness`` x the second
             lowest cost, or that second one is its neighbour (|d - d2| < 2); rSGM uses 0.95.
             1.0 keeps every pixel.
+        visible_only: the left pixel x chooses among d <= x only, the candidates whose match is
+            inside the right image (rSGM).
+        drop_zero: a left winner at d = 0 is invalid (rSGM's sub-pixel step marks it so).
 
     Returns:
         (left, right): (H, W) float32 px, NaN where not unique. ``right`` is integer-valued,
@@ -184,6 +187,7 @@ def winner_takes_all(
     two = S2 is not None
     S = np.ascontiguousarray(S)
     S2 = np.ascontiguousarray(S2) if two else S
-    if fit == "parabola" and uniqueness >= 1.0:
+    if fit == "parabola" and uniqueness >= 1.0 and not (visible_only or drop_zero):
         return _wta(S, S2, two, bool(subpixel))
-    return _wta_unique(S, S2, two, bool(subpixel), fit == "equiangular", np.float32(uniqueness))
+    return _wta_unique(S, S2, two, bool(subpixel), fit == "equiangular", np.float32(uniqueness), bool(visible_only),
+                       bool(drop_zero))
