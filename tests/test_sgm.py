@@ -292,12 +292,12 @@ class TestRSGMOptions:
     def test_feature_truncated_modulation(self):
         cost = np.full((1, 2, 6), 7, np.uint16)
         g, m = np.full((1, 2), 2.3, np.float32), np.ones((1, 2), bool)
-        near, trunc = modulate_cost(cost, g, m), modulate_cost(cost, g, m, truncate=True)
+        near, trunc = modulate_cost(cost, g, m), modulate_cost(cost, g, m, rounding="trunc")
         w = 10 * (1 - np.exp(-(np.arange(6) - 2.3) ** 2 / 2))
         np.testing.assert_array_equal(trunc[0, 0], np.trunc(7 * w))
         np.testing.assert_array_equal(near[0, 0], np.rint(7 * w))
 
-    def test_feature_speckles_and_median_first(self):
+    def test_feature_speckles_and_option_errors(self):
         from gstereo.sgm import SGMParams, speckles
 
         disp = np.full((20, 20), 5.0, np.float32)

@@ -35,10 +35,10 @@ import numpy as np
 
 from ..errors import GStereoError
 from ..hints import check_hints
-from .aggregate import P2_ROUNDINGS, _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, p2_maps
+from .aggregate import _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, p2_maps
 from .census import BORDERS, census_transform
 from .cost import hamming_cost
-from .modulate import Modulation, hints_to_right, modulate_cost, modulation_plan, right_view_plan
+from .modulate import ROUNDINGS, Modulation, hints_to_right, modulate_cost, modulation_plan, right_view_plan
 from .refine import agrees_with_hints, fill_invalid, lr_check
 from .wta import FITS, winner_takes_all
 
@@ -127,8 +127,8 @@ class SGMParams:
         if self.census_border not in BORDERS:
             raise GStereoError(f"SGM census_border must be one of {', '.join(BORDERS)}, got {self.census_border!r}")
         for key in ("p2_rounding", "cost_rounding"):
-            if getattr(self, key) not in P2_ROUNDINGS:
-                raise GStereoError(f"SGM {key} must be one of {', '.join(P2_ROUNDINGS)}, got {getattr(self, key)!r}")
+            if getattr(self, key) not in ROUNDINGS:
+                raise GStereoError(f"SGM {key} must be one of {', '.join(ROUNDINGS)}, got {getattr(self, key)!r}")
         if self.refine_order not in REFINE_ORDERS:
             raise GStereoError(f"SGM refine_order must be one of {', '.join(REFINE_ORDERS)}, got {self.refine_order!r}")
         if self.invalid_cost is not None and not (isinstance(self.invalid_cost, int) and 0 <= self.invalid_cost <= 65535):
@@ -347,7 +347,7 @@ def right_view_disparity(
     """
     params = params or SGMParams()
     guided = hints is not None and hint_mask is not None and bool(hint_mask.any())
-    plan = (modulation_plan(hints, hint_mask, k, c)._replace(truncate=params.cost_rounding == "trunc")
+    plan = (modulation_plan(hints, hint_mask, k, c)._replace(rounding=params.cost_rounding)
             if guided else None)
     return _right_view(left, right, max_disp, plan, params, out, penalty_image)
 
@@ -402,7 +402,7 @@ def sgm(
         check_hints(hints, hint_mask, (H, W))
         hint_mask = hint_mask.astype(bool, copy=False)
     g, m = (hints, hint_mask) if guided else (None, None)
-    plan = (modulation_plan(hints, hint_mask, k, c)._replace(truncate=params.cost_rounding == "trunc")
+    plan = (modulation_plan(hints, hint_mask, k, c)._replace(rounding=params.cost_rounding)
             if guided else None)  # the weights of both views
     tp = time.perf_counter()
     disp_r = None

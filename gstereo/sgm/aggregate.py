@@ -29,9 +29,8 @@ from numba.extending import intrinsic, overload
 from numba.np.numpy_support import as_dtype
 
 from ..errors import GStereoError
+from .modulate import rounding_mode
 from .wta import wta_pixel, wta_pixel_keys
-
-P2_ROUNDINGS = ("nearest", "trunc")
 
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
@@ -48,14 +47,12 @@ def p2_maps(
     Returns: (8, H, W) of ``dtype``, ordered as :data:`DIRECTIONS`.
     """
     H, W = shape
-    if rounding not in P2_ROUNDINGS:
-        raise GStereoError(f"P2 rounding must be one of {', '.join(P2_ROUNDINGS)}, got {rounding!r}")
     if gray is None:
         return np.full((8, H, W), P2, dtype=dtype)
     if gray.shape != (H, W):
         raise GStereoError(f"gray {gray.shape} does not match {(H, W)}")
     out = np.empty((8, H, W), dtype)
-    mode = P2_ROUNDINGS.index(rounding) + 1 if np.issubdtype(dtype, np.integer) else 0
+    mode = rounding_mode(rounding, bool(np.issubdtype(dtype, np.integer)))
     _p2_adaptive(np.ascontiguousarray(gray), np.array(DIRECTIONS), float(P1), float(P2), float(gamma), mode, out)
     return out
 
@@ -97,7 +94,7 @@ def _prefetch(typingctx, arr, i, j, k):
 
 @njit(cache=True, parallel=True)
 def _p2_adaptive(gray, dirs, P1, P2, gamma, mode, out):
-    """mode 0: as computed (float dtypes), 1: rounded half to even, 2: float32, truncated, floored."""
+    """``mode`` as :func:`rounding_mode`; 2 computes in float32 and truncates before the floor."""
     H, W = gray.shape
     ref = out[0, 0, 0]
     g32, a32, f32 = np.float32(P2), np.float32(gamma), np.float32(P1)

@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..errors import GStereoError
-from .modulate import Modulation, apply_row
+from .modulate import Modulation, apply_row, rounding_mode
 
 _M1 = np.uint64(0x5555555555555555)
 _M2 = np.uint64(0x3333333333333333)
@@ -27,7 +27,7 @@ def popcount64(v: np.uint64) -> np.uint64:
 
 
 @njit(cache=True, parallel=True)
-def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, rounding):
+def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, mode):
     H, W = cl.shape
     guided = index.shape[0] > 0
     imax = np.float32(65535.0)
@@ -37,9 +37,10 @@ def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, rounding):
         rev = np.empty(W, np.uint64)
         for x in range(W):
             rev[np.uint64(W - 1 - x)] = cr[y, x]
+        computed = edge_rows <= y < H - edge_rows
         for x in range(W):
             a = cl[y, x]
-            n = min(D, x + 1) if edge_rows <= y < H - edge_rows else 0
+            n = min(D, x + 1) if computed else 0
             b = W - 1 - x
             for d in range(n):
                 out[y, x, d] = np.uint16(popcount64(a ^ rev[np.uint64(b + d)]))
@@ -48,7 +49,7 @@ def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, rounding):
                 out[y, x, d] = edge
             if guided and index[y, x] >= 0:  # the row is still in L1
                 i = index[y, x]
-                apply_row(out[y, x], base[i], win[i], k, imax, rounding)
+                apply_row(out[y, x], base[i], win[i], k, imax, mode)
     return out
 
 
@@ -92,11 +93,11 @@ def hamming_cost(
         raise GStereoError(f"out must be a C-contiguous {shape} uint16 array, got {out.shape} {out.dtype}")
     if modulation is None:
         return _hamming(census_left, census_right, int(max_disp), out, _NO_INDEX, _NO_BASE, _NO_WIN, np.float32(1),
-                       invalid, edge_rows, 1)
+                       invalid, edge_rows, 0)
     if modulation.index.shape != census_left.shape:
         raise GStereoError(f"modulation for {modulation.index.shape} does not match the census codes {census_left.shape}")
     return _hamming(census_left, census_right, int(max_disp), out, modulation.index, modulation.base, modulation.win,
-                    modulation.k, invalid, edge_rows, 2 if modulation.truncate else 1)
+                    modulation.k, invalid, edge_rows, rounding_mode(modulation.rounding, True))
 
 
 _NO_INDEX, _NO_BASE, _NO_WIN = np.empty((0, 0), np.int32), np.empty(0, np.int64), np.empty((0, 1), np.float32)

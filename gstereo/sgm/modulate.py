@@ -23,6 +23,15 @@ from ..errors import GStereoError
 from ..hints import hint_pixels
 
 WINDOW = 7.0  # c: beyond 5.9 c the dissimilarity weight rounds to k in float32
+ROUNDINGS = ("nearest", "trunc")  # how float products become integer costs or penalties
+
+
+def rounding_mode(name: str, integer: bool) -> int:
+    """The kernels' code for rounding ``name``: 0 keeps floats (``integer`` False), 1 rounds half
+    to even, 2 truncates."""
+    if name not in ROUNDINGS:
+        raise GStereoError(f"rounding must be one of {', '.join(ROUNDINGS)}, got {name!r}")
+    return ROUNDINGS.index(name) + 1 if integer else 0
 
 
 class Modulation(NamedTuple):
@@ -31,8 +40,8 @@ class Modulation(NamedTuple):
     index: (H, W) int32, the number i of the hint each pixel takes (-1: none); ys, xs: int64, the
     pixels with a hint, in raster order; per hint i: g (N,) float32 its disparity (px), base (N,)
     int64 the first bin of its window, win (N, n) float32 the weights of bins base .. base + n - 1;
-    k: float32 the weight of every other bin; truncate: integer costs are truncated (the VPP
-    reference's rSGM) instead of rounded to nearest.
+    k: float32 the weight of every other bin; rounding: of integer costs, a :data:`ROUNDINGS`
+    name (the VPP reference's rSGM truncates).
     """
 
     index: np.ndarray
@@ -42,7 +51,7 @@ class Modulation(NamedTuple):
     base: np.ndarray
     win: np.ndarray
     k: np.float32
-    truncate: bool = False
+    rounding: str = "nearest"
 
 
 def modulation_plan(hints: np.ndarray, hint_mask: np.ndarray, k: float = 10.0, c: float = 1.0) -> Modulation:
@@ -82,7 +91,7 @@ def right_view_plan(plan: Modulation) -> Modulation:
 
 def modulate_cost(
     cost: np.ndarray, hints: np.ndarray, hint_mask: np.ndarray, k: float = 10.0, c: float = 1.0,
-    inplace: bool = False, truncate: bool = False,
+    inplace: bool = False, rounding: str = "nearest",
 ) -> np.ndarray:
     """Apply ``G = [1 - v + v k (1 - exp(-(d - g)^2 / 2c^2))] * C`` at the hinted pixels.
 
@@ -90,8 +99,8 @@ def modulate_cost(
         cost: (H, W, D) dissimilarity (float32 or unsigned integer), bin d = disparity d px.
         hints: (H, W) hint disparities (px); hint_mask: (H, W) bool.
         k: gain (unitless); c: Gaussian width (px).
-        inplace: write into ``cost`` instead of a copy. truncate: integer costs truncated, not
-            rounded to nearest.
+        inplace: write into ``cost`` instead of a copy. rounding: of integer costs
+            (:data:`ROUNDINGS`).
 
     Returns:
         A new (with ``inplace``, the same) (H, W, D) volume of the cost's dtype; integer costs
@@ -104,40 +113,40 @@ def modulate_cost(
     if hints.shape != cost.shape[:2] or hint_mask.shape != cost.shape[:2]:
         raise GStereoError(f"hints {hints.shape} / mask {hint_mask.shape} do not match the cost {cost.shape}")
     out = cost if inplace else cost.copy()
-    plan = modulation_plan(hints, hint_mask, k, c)._replace(truncate=truncate)
+    plan = modulation_plan(hints, hint_mask, k, c)._replace(rounding=rounding)
     integer = bool(np.issubdtype(cost.dtype, np.integer))
     imax = np.float32(np.iinfo(cost.dtype).max if integer else np.inf)
-    _apply(out, plan.index, plan.ys, plan.xs, plan.base, plan.win, plan.k, imax, (2 if plan.truncate else 1) if integer else 0)
+    _apply(out, plan.index, plan.ys, plan.xs, plan.base, plan.win, plan.k, imax, rounding_mode(rounding, integer))
     return out
 
 
 @njit(cache=True)
-def _apply(cost, index, ys, xs, base, win, k, imax, integer):
+def _apply(cost, index, ys, xs, base, win, k, imax, mode):
     for j in range(ys.shape[0]):
         i = index[ys[j], xs[j]]
-        apply_row(cost[ys[j], xs[j]], base[i], win[i], k, imax, integer)
+        apply_row(cost[ys[j], xs[j]], base[i], win[i], k, imax, mode)
 
 
 @njit(cache=True, inline="always")
-def apply_row(row, base, win, k, imax, integer):
-    """row[d] *= weight (float32; for integer costs, ``integer`` 1 rounds to nearest, 2 truncates,
-    and both saturate), the weight of bin d being win[d - base] inside the window, k outside."""
+def apply_row(row, base, win, k, imax, mode):
+    """row[d] *= weight (float32; integer costs rounded by ``mode``, see :func:`rounding_mode`, and
+    saturated), the weight of bin d being win[d - base] inside the window, k outside."""
     D = row.shape[0]
     lo, hi = min(base, D), min(base + win.shape[0], D)
     for d in range(lo):
-        row[d] = _scaled(row[d], k, imax, integer)
+        row[d] = _scaled(row[d], k, imax, mode)
     for d in range(lo, hi):
-        row[d] = _scaled(row[d], win[d - lo], imax, integer)
+        row[d] = _scaled(row[d], win[d - lo], imax, mode)
     for d in range(hi, D):
-        row[d] = _scaled(row[d], k, imax, integer)
+        row[d] = _scaled(row[d], k, imax, mode)
 
 
 @njit(cache=True, inline="always")
-def _scaled(c, w, imax, integer):
+def _scaled(c, w, imax, mode):
     v = np.float32(c) * w
-    if integer == 0:
+    if mode == 0:
         return v
-    return min(np.rint(v) if integer == 1 else np.trunc(v), imax)
+    return min(np.rint(v) if mode == 1 else np.trunc(v), imax)
 
 
 def hints_to_right(hints: np.ndarray, hint_mask: np.ndarray):
