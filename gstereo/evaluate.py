@@ -26,11 +26,11 @@ import numpy as np
 from . import hints as H
 from . import interrupt
 from . import metrics as M
-from .datasets import StereoSample, create_dataset
+from .datasets import StereoSample, create_dataset, default_split
 from .atomic import require_writable_dir
 from .errors import GStereoError
 from .networks import shipped
-from .pipelines import create_pipeline
+from .pipelines import create_pipeline, takes
 from .records import code_version, write_record
 
 # Defaults per dataset: paper's thresholds and hint protocol (PROTOCOLS.md).
@@ -273,17 +273,14 @@ def _peak_rss_mb() -> float:
 
 
 def check_pair_memory(cfg: RunConfig, pipeline: Any, sample: StereoSample, max_disp: int, batch: int = 1) -> None:
-    """Stop before a pair whose cost volume would not fit in free memory (:mod:`gstereo.memory`)."""
-    from .memory import bytes_per_voxel, check_memory
+    """Stop before a pair whose cost volume would not fit in free memory (:mod:`gstereo.memory`, with the
+    pipeline's declared ``bytes_per_voxel`` and ``volume_disparities``)."""
+    from .memory import check_memory
 
-    net = getattr(pipeline, "cfg", None) if hasattr(pipeline, "model") else None  # a network pipeline's cfg
-    net = net if isinstance(net, dict) else None
-    per_voxel = bytes_per_voxel(cfg.model, cfg.model_kwargs, net)
-    disps = int(net.get("maxdisp", max_disp)) if net else max_disp
-    how = ("lower --model-opt maxdisp or --batch-size, or use smaller images" if net else
-           "lower --max-disp, or use smaller images (a lower-resolution split, e.g. Middlebury trainingQ)")
+    per_voxel = pipeline.bytes_per_voxel
     H, W = sample.disp.shape
-    check_memory(f"{cfg.model} ({sample.name})", H, W, disps, per_voxel and per_voxel * batch, cfg.device, how)
+    check_memory(f"{cfg.model} ({sample.name})", H, W, pipeline.volume_disparities(max_disp),
+                 per_voxel and per_voxel * batch, cfg.device, pipeline.memory_hint)
 
 
 def build_dataset(cfg: RunConfig):
@@ -312,21 +309,53 @@ def build_pipeline(cfg: RunConfig):
     kw = dict(cfg.model_kwargs)
     if cfg.weights is not None:
         kw["weights"] = cfg.weights
-    if _accepts(cfg.model, "device"):
+    if takes(cfg.model, "device"):
         kw.setdefault("device", cfg.device)
-    if cfg.max_disp is not None and _accepts(cfg.model, "search_range"):
+    if cfg.max_disp is not None and takes(cfg.model, "search_range"):
         kw.setdefault("search_range", cfg.max_disp)  # a network whose range is free of its weights (PSMNet)
     return create_pipeline(cfg.model, **kw)
 
 
-def _accepts(model: str, arg: str) -> bool:
-    """Whether pipeline ``model``'s factory names ``arg`` (SGM has no device)."""
-    import inspect
+Chunk = List[Tuple[StereoSample, np.ndarray, np.ndarray, int]]  # (sample, hints, mask, max_disp) per pair
 
-    from .pipelines import PIPELINES, list_pipelines
 
-    list_pipelines()  # registers every module
-    return arg in inspect.signature(PIPELINES.get(model)).parameters
+def predict_chunk(pipeline: Any, cfg: RunConfig, chunk: Chunk) -> List[np.ndarray]:
+    """The disparities (H, W, px) of a chunk of pairs under a resolved ``cfg``: guided where ``cfg.guide`` is
+    ``test`` and a pair has hints, through the cost volume (modulation) or the images (VPP); batched where the
+    pipeline can. The one per-pair prediction of ``run``, ``show`` and ``predict``."""
+    guided = [(g, m) if cfg.guide == "test" and m.any() else (None, None) for _, g, m, _ in chunk]
+    if cfg.guidance == "vpp":
+        from . import vpp
+
+        params = vpp.VPPParams.from_dict(cfg.vpp)
+        return [
+            pipeline.predict_vpp(s.left, s.right, *vpp.paint(s.left, s.right, g, gm, params,
+                                                             [H.pair_seed(cfg.seed, cfg.dataset, s.name), 1]), md)
+            if g is not None else pipeline.predict(s.left, s.right, None, None, cfg.k, cfg.c, md)
+            for (s, _, _, md), (g, gm) in zip(chunk, guided)
+        ]
+    if len(chunk) > 1:
+        pairs = [(s.left, s.right, g, m) for (s, *_), (g, m) in zip(chunk, guided)]
+        return pipeline.predict_batch(pairs, cfg.k, cfg.c, [md for *_, md in chunk])
+    return [pipeline.predict(s.left, s.right, g, m, cfg.k, cfg.c, md) for (s, _, _, md), (g, m) in zip(chunk, guided)]
+
+
+def predict_pair(cfg: RunConfig, index: int) -> Tuple[StereoSample, np.ndarray, np.ndarray, np.ndarray, Dict[str, float]]:
+    """Pair ``index`` of ``cfg``'s split: (sample, disparity (H, W) px, hints, hint mask, All-region metrics)."""
+    cfg = cfg.resolved()
+    check_device(cfg.device, here=True)
+    ds = build_dataset(cfg)
+    if not 0 <= index < len(ds):
+        raise GStereoError(f"--index {index} out of range: {cfg.dataset} has {len(ds)} pairs")
+    sample = ds[index]
+    g, m = make_hints(sample, cfg)
+    md = _max_disp(sample, cfg, ds)
+    pipeline = build_pipeline(cfg)
+    check_pair_memory(cfg, pipeline, sample, md)
+    pipeline.prepare(sample)
+    [pred] = predict_chunk(pipeline, cfg, [(sample, g, m, md)])
+    met = M.counts_to_metrics(M.error_counts(pred, sample.disp, sample.valid, cfg.thresholds), cfg.thresholds)
+    return sample, pred, g, m, met
 
 
 def run_split(
@@ -366,28 +395,7 @@ def run_split(
     no_gt: List[str] = []  # pairs without a valid GT pixel
     t_start = time.perf_counter()
 
-    batch = max(1, int(getattr(pipeline, "batch_size", 1)))
-
-    def predict(chunk: List[Tuple[StereoSample, np.ndarray, np.ndarray, int]]) -> List[np.ndarray]:
-        """Predictions of a chunk of (sample, hints, mask, max_disp): batched where the pipeline can."""
-        guided = [(g, m) if cfg.guide == "test" and m.any() else (None, None) for _, g, m, _ in chunk]
-        if cfg.guidance == "vpp":
-            from . import vpp
-
-            params = vpp.VPPParams.from_dict(cfg.vpp)
-            return [
-                pipeline.predict_vpp(s.left, s.right, *vpp.paint(s.left, s.right, g, gm, params,
-                                                                 [H.pair_seed(cfg.seed, cfg.dataset, s.name), 1]), md)
-                if g is not None else pipeline.predict(s.left, s.right, None, None, cfg.k, cfg.c, md)
-                for (s, _, _, md), (g, gm) in zip(chunk, guided)
-            ]
-        if len(chunk) > 1 and hasattr(pipeline, "predict_batch"):
-            pairs = [(s.left, s.right, g, m) for (s, *_), (g, m) in zip(chunk, guided)]
-            return pipeline.predict_batch(pairs, cfg.k, cfg.c)
-        return [
-            pipeline.predict(s.left, s.right, g, m, cfg.k, cfg.c, md)
-            for (s, _, _, md), (g, m) in zip(chunk, guided)
-        ]
+    batch = pipeline.batch_size
 
     def body(advance: Callable[[], None]) -> None:
         for start in range(0, n, batch):
@@ -400,7 +408,7 @@ def run_split(
                 chunk.append((sample, *make_hints(sample, cfg), md))
             t0 = time.perf_counter()
             with interrupt.critical():  # Ctrl-C / SIGTERM wait for the pair: never inside a compiled kernel
-                preds = predict(chunk)
+                preds = predict_chunk(pipeline, cfg, chunk)
             dt = (time.perf_counter() - t0) / len(chunk)
             for (sample, g, m, _), pred in zip(chunk, preds):
                 if pred.shape != sample.disp.shape:
@@ -464,7 +472,8 @@ def run_split(
         "id": rid,
         "config": cfg.to_dict(),
         "pipeline": dict(pipeline.describe(), **({"vpp_inputs": pipeline.vpp_inputs} if cfg.guidance == "vpp" else {})),
-        "dataset": {"name": cfg.dataset, "pairs": len(per_image), "skipped": int(getattr(dataset, "skipped", 0)),
+        "dataset": {"name": cfg.dataset, "split": cfg.split or default_split(cfg.dataset), "pairs": len(per_image),
+                    "skipped": int(getattr(dataset, "skipped", 0)),
                     "no_gt": no_gt},
         "metrics": regions.get("all", {}),
         "regions": regions,

@@ -3,34 +3,20 @@
 The estimates are bytes per cost-volume voxel (pixels x disparities), measured here with peak RSS
 on random pairs (CPU, float32): guided census SGM 4.3-5.1 B (8 paths, LR check, right view),
 PSMNet (width 32) 18.6 B and PSMNet-tiny (width 8) 5.6 B at 256x512 px, 192 disparities. They are
-rounded up; pipelines without an estimate (iResNet, whose volumes are 2D) are not checked.
+rounded up; each pipeline declares its own (``Pipeline.bytes_per_voxel``, a network's ``StereoNet.bytes_per_voxel``);
+pipelines without an estimate (iResNet, whose volumes are 2D) are not checked.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping, Optional
+from typing import Optional
 
 from .errors import GStereoError
 
 SGM_BYTES = 6.0  # per pixel x disparity
 MCCNN_SGM_BYTES = SGM_BYTES + 4.0  # plus the float32 cosine volume
 PSMNET_BYTES_AT_WIDTH_32 = 22.0  # scales with the network's feature width
-
-
-def bytes_per_voxel(model: str, model_kwargs: Mapping[str, Any], net_cfg: Optional[Mapping[str, Any]] = None) -> Optional[float]:
-    """Estimated bytes per pixel x disparity of pipeline ``model`` (a fusion baseline: its ``base``),
-    or None when there is no estimate. ``net_cfg``: the network's cfg (its ``width``)."""
-    if model in ("marin", "martins"):
-        model = str(model_kwargs.get("base", "sgm"))
-    if model == "sgm":
-        return SGM_BYTES
-    if model == "mccnn-sgm":
-        return MCCNN_SGM_BYTES
-    if model.startswith("psmnet"):
-        width = float((net_cfg or {}).get("width", 32))
-        return PSMNET_BYTES_AT_WIDTH_32 * width / 32.0
-    return None
 
 
 def available_bytes(device: str = "cpu") -> Optional[int]:

@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import difflib
+import importlib
 import fnmatch
 import inspect
 import numbers
-from typing import Any, Callable, Dict, List, Mapping
+from typing import Any, Callable, Dict, List, Mapping, Sequence
 
 from .errors import GStereoError
+
+
+def import_modules(package: str, modules: Sequence[str]) -> None:
+    """Import the modules that fill a registry (each registers its entries on import). A module that is
+    missing or fails to import is an error, never a registry silently left without its entries."""
+    for mod in modules:
+        importlib.import_module(f"{package}.{mod}")
 
 
 class Registry:

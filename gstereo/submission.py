@@ -24,6 +24,7 @@ import numpy as np
 
 from . import io
 from .atomic import atomic_write, atomic_write_text, require_writable_dir
+from .datasets import default_split
 from .errors import GStereoError
 
 PathLike = Union[str, Path]
@@ -42,17 +43,6 @@ def check_disp_format(fmt: str) -> str:
     if fmt not in FORMATS:
         raise GStereoError(f"--save-disp-format must be one of {', '.join(FORMATS)}; got {fmt!r}")
     return fmt
-
-
-def default_split(dataset: str) -> Optional[str]:
-    """The split a dataset reads when none is given (its factory's default), e.g. ``trainingQ``."""
-    import inspect
-
-    from .datasets import DATASETS, list_datasets
-
-    list_datasets()  # registers every module
-    param = inspect.signature(DATASETS.get(dataset)).parameters.get("split")
-    return None if param is None or param.default is inspect.Parameter.empty else param.default
 
 
 def method_name(model: str, guided: bool) -> str:
@@ -113,6 +103,18 @@ class DisparityWriter:
     def on_pair(self, entry: Dict[str, Any], pred: np.ndarray, *_: Any) -> None:
         """The ``on_pair`` hook of :func:`gstereo.evaluate.run_split`."""
         self.write(entry["name"], pred, entry["seconds"])
+
+
+def writer_for(folder: Optional[PathLike], fmt: Optional[str], cfg: Any) -> Optional[DisparityWriter]:
+    """The ``--save-disp`` writer of a run config (None without a folder); checks the folder before any work."""
+    if fmt is not None:
+        check_disp_format(fmt)
+        if folder is None:
+            raise GStereoError(f"--save-disp-format {fmt} needs --save-disp DIR")
+    if folder is None:
+        return None
+    return DisparityWriter(folder, cfg.dataset, cfg.split or default_split(cfg.dataset), fmt,
+                           method_name(cfg.model, cfg.guide == "test"))
 
 
 def read_disparity(path: PathLike) -> np.ndarray:

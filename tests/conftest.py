@@ -1,8 +1,11 @@
-"""Shared fixtures: the real samples in ../shared/data (skipped when absent), devices."""
+"""Shared fixtures: the real samples in ../shared/data (skipped when absent), devices; the installed
+``gstereo`` script as users and schedulers call it, and its one-line error contract."""
 
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -34,3 +37,22 @@ def need(shared: Path, rel: str) -> Path:
     if not p.exists():
         pytest.skip(f"sample {rel} not in {shared}")
     return p
+
+
+def gstereo(*args, cwd=None, env=None, timeout: float = 300) -> subprocess.CompletedProcess:
+    """Run the installed console script ``gstereo *args`` in a subprocess (text output captured)."""
+    exe = shutil.which("gstereo")
+    assert exe, "console script gstereo not installed (pip install -e .)"
+    return subprocess.run([exe, *map(str, args)], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def one_error(p: subprocess.CompletedProcess, *words: str) -> str:
+    """Exit 2, exactly one ``error:`` line on stderr naming each of ``words`` (case-insensitive), no
+    traceback; returns the line."""
+    assert "Traceback" not in p.stderr and "Traceback" not in p.stdout, p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert len(lines) == 1 and lines[0].startswith("error: "), p.stderr
+    for w in words:
+        assert w.lower() in lines[0].lower(), (w, lines[0])
+    return lines[0]

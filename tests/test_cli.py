@@ -36,11 +36,12 @@ def _kitti_layout(root, left_shape=(48, 96, 3), right_shape=(48, 96, 3), gt=True
     return root
 
 
-def _one_line_error(code, err):
-    assert code != 0
-    assert "Traceback" not in err
+def _one_line_error(code, err, *words):
+    """Exit 2 with exactly one ``error:`` line on stderr that names what is wrong (each of ``words``)."""
+    assert code == 2 and "Traceback" not in err, (code, err)
     lines = [line for line in err.strip().splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error:"), err
+    assert words and all(w in lines[0] for w in words), (words, lines[0])
 
 
 def test_run_json_record(tmp_path, capsys, monkeypatch):
@@ -63,19 +64,20 @@ def test_density_zero_equals_baseline(tmp_path, capsys, monkeypatch):
 
 
 def test_missing_data_root(tmp_path, capsys, monkeypatch):
-    _one_line_error(*gst(capsys, monkeypatch, "run", "kitti15", "--data-root", tmp_path / "nope", "--results", tmp_path)[::2])
+    _one_line_error(*gst(capsys, monkeypatch, "run", "kitti15", "--data-root", tmp_path / "nope", "--results", tmp_path)[::2],
+                    "KITTI 2015 stereo not found", str(tmp_path / "nope"), "cvlibs.net")
 
 
 def test_scene_without_gt(tmp_path, capsys, monkeypatch):
     root = _kitti_layout(tmp_path / "k", gt=False)
-    _one_line_error(*gst(capsys, monkeypatch, "run", "kitti15", "--data-root", root, *SMALL, "--results", tmp_path)[::2])
+    _one_line_error(*gst(capsys, monkeypatch, "run", "kitti15", "--data-root", root, *SMALL, "--results", tmp_path)[::2],
+                    "KITTI 2015 stereo GT not found", "disp_occ_0")
 
 
 def test_left_right_size_mismatch(tmp_path, capsys, monkeypatch):
     root = _kitti_layout(tmp_path / "k", right_shape=(40, 96, 3))
     code, _, err = gst(capsys, monkeypatch, "run", "kitti15", "--data-root", root, *SMALL, "--results", tmp_path)
-    _one_line_error(code, err)
-    assert "differ" in err
+    _one_line_error(code, err, "differ")
 
 
 def test_corrupt_pfm(tmp_path, capsys, monkeypatch):
@@ -88,8 +90,7 @@ def test_corrupt_pfm(tmp_path, capsys, monkeypatch):
                                      "doffs=0\nbaseline=100\nwidth=48\nheight=32\nndisp=32\n")
     (scene / "disp0GT.pfm").write_bytes(b"Pf\n48 32\n-1.0\n" + b"\x00" * 100)  # truncated
     code, _, err = gst(capsys, monkeypatch, "run", "middlebury", "--data-root", tmp_path / "mb", *SMALL, "--results", tmp_path)
-    _one_line_error(code, err)
-    assert "PFM" in err
+    _one_line_error(code, err, "PFM", "disp0GT.pfm")
 
 
 @pytest.mark.parametrize("bad", [np.nan, -3.0])
@@ -101,23 +102,22 @@ def test_nan_or_negative_hints(tmp_path, capsys, monkeypatch, bad):
     np.save(tmp_path / "h" / "000000_10.npy", hints)
     code, _, err = gst(capsys, monkeypatch, "run", "kitti15", "--data-root", root, *SMALL, "--guide", "test",
                        "--hints-dir", tmp_path / "h", "--results", tmp_path)
-    _one_line_error(code, err)
-    assert ("NaN" in err) if np.isnan(bad) else ("negative" in err)
+    _one_line_error(code, err, "NaN" if np.isnan(bad) else "negative")
 
 
 def test_unknown_model_did_you_mean(tmp_path, capsys, monkeypatch):
     code, _, err = gst(capsys, monkeypatch, "run", "synthetic", "--model", "psmnett", "--results", tmp_path)
-    _one_line_error(code, err)
-    assert "did you mean" in err.lower()
+    _one_line_error(code, err, "Did you mean 'psmnet'?")
 
 
 def test_unknown_dataset(tmp_path, capsys, monkeypatch):
-    _one_line_error(*gst(capsys, monkeypatch, "run", "kitti2015", "--results", tmp_path)[::2])
+    _one_line_error(*gst(capsys, monkeypatch, "run", "kitti2015", "--results", tmp_path)[::2], "Did you mean 'kitti15'?")
 
 
 def test_bad_option_values(tmp_path, capsys, monkeypatch):
-    for extra in (["--density", "1.5"], ["--c", "0"], ["--guide", "train"]):
-        _one_line_error(*gst(capsys, monkeypatch, "run", "synthetic", *extra, "--results", tmp_path)[::2])
+    for extra, says in ((["--density", "1.5"], "--density must be in [0, 1], got 1.5"), (["--c", "0"], "--c (the modulation's width"),
+                        (["--guide", "train"], "guide must be 'none' or 'test', got 'train'")):
+        _one_line_error(*gst(capsys, monkeypatch, "run", "synthetic", *extra, "--results", tmp_path)[::2], says)
 
 
 def test_show_writes_png(tmp_path, capsys, monkeypatch):
@@ -128,22 +128,53 @@ def test_show_writes_png(tmp_path, capsys, monkeypatch):
     assert img is not None and img.shape[0] > 100
 
 
-def test_help_lists_every_packaged_table_and_recipe():
-    """The hand-written choice lists of --help name every table and figure of the packaged
-    experiments.yaml and every registered recipe (the installed script, as a user reads it)."""
+def _help(*cmd: str) -> str:
     import os
     import subprocess
 
+    env = dict(os.environ, COLUMNS="400", TERM="dumb")
+    return subprocess.run(["gstereo", *cmd, "--help"], capture_output=True, text=True, env=env, check=True).stdout
+
+
+def test_help_lists_come_from_the_registries():
+    """--help names every table and figure of the packaged experiments.yaml, every recipe, network, dataset,
+    pipeline, hint protocol and sweep, as they are registered (the installed script, as a user reads it)."""
     import yaml
 
+    from gstereo.datasets import list_datasets
+    from gstereo.evaluate import HINT_PROTOCOLS
     from gstereo.experiments.config import PACKAGED
+    from gstereo.networks import list_models
+    from gstereo.pipelines import list_pipelines
+    from gstereo.sweeps import SWEEPS
     from gstereo.training.recipes import list_recipes
 
-    env = dict(os.environ, COLUMNS="400", TERM="dumb")
     data = yaml.safe_load(PACKAGED.read_text())
-    text = subprocess.run(["gstereo", "reproduce", "--help"], capture_output=True, text=True, env=env).stdout
-    for name in [*data["tables"], *data.get("figures", {})]:
+    for cmd in ("reproduce", "report"):
+        text = _help(cmd)
+        for name in [*data["tables"], *data.get("figures", {})]:
+            assert name in text, (cmd, name)
+    text = _help("train")
+    for name in [*list_recipes(), *list_models()]:
         assert name in text, name
-    text = subprocess.run(["gstereo", "train", "--help"], capture_output=True, text=True, env=env).stdout
-    for name in list_recipes():
-        assert name in text, name
+    for cmd in ("run", "predict", "show", "sweep"):
+        text = _help(cmd)
+        for name in [*list_datasets(), *list_pipelines(), *HINT_PROTOCOLS]:
+            assert name in text, (cmd, name, text)
+    assert all(k in _help("sweep") for k in SWEEPS)
+
+
+def test_run_commands_take_the_same_options_and_flags_take_no_value():
+    """run, predict, show and sweep take one shared set of run options (VPP for show, --model-opt for sweep),
+    and no flag is shown as if it took a value (``--json <bool>``)."""
+    import re
+
+    from gstereo.options import RunOptions
+
+    shared = {"--" + f.replace("_", "-") for f in RunOptions.__dataclass_fields__}
+    for cmd in ("run", "predict", "show", "sweep"):
+        text = _help(cmd)
+        assert shared <= set(re.findall(r"--[a-z][a-z0-9-]*", text)), (cmd, shared - set(re.findall(r"--[a-z-]+", text)))
+        assert "<bool>" not in text, cmd
+    for cmd in ("reproduce", "train", "report"):
+        assert "<bool>" not in _help(cmd), cmd

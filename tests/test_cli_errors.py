@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from gstereo import io
+from tests.conftest import gstereo, one_error
 from tests.test_cli import _kitti_layout
 
 EXE = shutil.which("gstereo") or str(Path(sys.executable).with_name("gstereo"))
@@ -32,20 +33,7 @@ NET = ["--model", "psmnet-tiny", "--limit", "1", *TINY]
 
 
 def gst(cwd: Path, *args, timeout: float = 120) -> subprocess.CompletedProcess:
-    assert Path(EXE).exists(), f"console script gstereo not installed (pip install -e .): {EXE}"
-    return subprocess.run([EXE, *map(str, args)], cwd=cwd, env=ENV, capture_output=True, text=True, timeout=timeout)
-
-
-def one_error(res: subprocess.CompletedProcess, code: int = 2, *words: str) -> str:
-    """Assert the exit code, exactly one stderr line starting with ``error:`` and no traceback."""
-    err = res.stderr
-    assert "Traceback" not in err and "Traceback" not in res.stdout, err
-    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
-    assert res.returncode == code, (res.returncode, err)
-    assert len(lines) == 1, err
-    for w in words:
-        assert w.lower() in lines[0].lower(), lines[0]
-    return lines[0]
+    return gstereo(*args, cwd=cwd, env=ENV, timeout=timeout)
 
 
 # ----------------------------------------------------------------------------- data roots
@@ -258,7 +246,7 @@ def outcomes(request, tmp_path_factory):
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_bad_input_exits_2_with_one_line(outcomes, case):
     name, _, words = case
-    one_error(outcomes[name], 2, *words)
+    one_error(outcomes[name], *words)
 
 
 def test_case_count():
@@ -268,7 +256,7 @@ def test_case_count():
 # ----------------------------------------------------------------------------- checkpoints never run code
 def test_crafted_checkpoint_does_not_run(tmp_path):
     evil = _checkpoint(tmp_path, "evil")
-    line = one_error(gst(tmp_path, "run", "synthetic", *NET, "--weights", evil), 2, "--trust-weights")
+    line = one_error(gst(tmp_path, "run", "synthetic", *NET, "--weights", evil), "--trust-weights")
     assert not (tmp_path / "MARKER").exists(), "the checkpoint's payload ran"
     assert "io.open" in line or "builtins.open" in line
 
@@ -278,7 +266,7 @@ def test_trust_weights_unpickles_with_a_warning(tmp_path):
     res = gst(tmp_path, "run", "synthetic", *NET, "--weights", evil, "--trust-weights", "--results", tmp_path / "r")
     assert (tmp_path / "MARKER").exists()  # the option does what it says
     assert any(ln.startswith("warning: --trust-weights") for ln in res.stderr.splitlines()), res.stderr
-    one_error(res, 2, "does not fit")  # and then its keys do not fit psmnet-tiny
+    one_error(res, "does not fit")  # and then its keys do not fit psmnet-tiny
 
 
 # ----------------------------------------------------------------------------- exit 0, 1, 130
@@ -338,7 +326,7 @@ def test_usage_errors_without_click(tmp_path):
     code = (f"import sys; {block}from gstereo.cli import main; "
             "sys.argv = ['gstereo', 'run', 'synthetic', '--bogus']; main()")
     res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=60)
-    one_error(res, 2, "--bogus")
+    one_error(res, "--bogus")
 
 
 class TestPairsWithoutGT:
@@ -404,7 +392,7 @@ def test_full_disk_names_the_file(tiny_disk, tmp_path):
     out = tiny_disk / "run"
     res = gst(tmp_path, "train", "--model", "psmnet-tiny", *TINY[:8], "--crop", "32x48", "--batch-size", "2",
               "--data-opt", "n=2", "--steps", "2", "--threads", "1", "--out", out)
-    line = one_error(res, 2, "cannot write", "No space left on device")
+    line = one_error(res, "cannot write", "No space left on device")
     assert str(out) in line
     log = out / "train_log.csv"
     assert not log.exists() or log.stat().st_size > 0  # never truncated to nothing
@@ -417,5 +405,5 @@ def test_full_disk_names_the_file(tiny_disk, tmp_path):
     except OSError:
         pass
     res = gst(tmp_path, "run", "synthetic", "--model", "sgm", *TINY, "--results", tiny_disk / "r")
-    line = one_error(res, 2, "No space left on device")
+    line = one_error(res, "No space left on device")
     assert str(tiny_disk / "r") in line

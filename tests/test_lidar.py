@@ -265,10 +265,8 @@ class TestAgainstStereo:
         """On the real frame the projected scan agrees with SGM (a scale error in f*b would not),
         and the consistency filter removes mostly points that disagree."""
         from gstereo.datasets import create_dataset
-        from gstereo.pipelines import list_pipelines, create_pipeline
+        from gstereo.pipelines import create_pipeline
 
-        if "sgm" not in list_pipelines():
-            pytest.skip("sgm pipeline not available")
         s = create_dataset("kitti-velodyne", root=need(shared_data, "kitti_velodyne"))[0]
         pred = create_pipeline("sgm").predict(s.left, s.right, max_disp=128)
         scan, calib = lidar.read_velodyne(s.extra["velodyne"]), s.extra["calib"]

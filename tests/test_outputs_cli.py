@@ -4,8 +4,6 @@ run --save-disp / --save-disp-format, predict; bad values are one line and exit 
 from __future__ import annotations
 
 import shutil
-import subprocess
-import sys
 from io import StringIO
 
 import numpy as np
@@ -13,24 +11,11 @@ import pandas as pd
 import pytest
 
 from gstereo import io
+from tests.conftest import gstereo, one_error
 from tests.datasets.test_kitti import _write_kitti15
 
 SYNTH = ["synthetic", "--data-opt", "n=2", "--data-opt", "height=32", "--data-opt", "width=64", "--data-opt",
          "max_disp=16", "--max-disp", "16"]
-
-
-def gstereo(*args, cwd=None):
-    exe = shutil.which("gstereo")
-    cmd = [exe] if exe else [sys.executable, "-m", "gstereo.cli"]
-    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, timeout=300, cwd=cwd)
-
-
-def one_line_error(p, *words):
-    assert p.returncode == 2, (p.returncode, p.stderr)
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in p.stderr, p.stderr
-    for w in words:
-        assert w in lines[0], (w, lines[0])
 
 
 @pytest.fixture(scope="module")
@@ -74,10 +59,10 @@ class TestReport:
         (["--plot-format", "gif"], ["--plot-format must be one of png, pdf, svg", "'gif'"]),
     ])
     def test_unknown_format(self, results, args, words):
-        one_line_error(gstereo("report", "--results", results, *args), *words)
+        one_error(gstereo("report", "--results", results, *args), *words)
 
     def test_missing_results_folder(self, tmp_path):
-        one_line_error(gstereo("report", "--results", tmp_path / "nowhere"), "results folder not found")
+        one_error(gstereo("report", "--results", tmp_path / "nowhere"), "results folder not found")
 
 
 class TestSaveDisp:
@@ -86,13 +71,13 @@ class TestSaveDisp:
         assert len(files) == 2 and io.read_pfm(files[0]).shape == (32, 64)
 
     def test_unknown_format(self, tmp_path):
-        one_line_error(gstereo("run", *SYNTH, "--results", tmp_path, "--save-disp", tmp_path / "d",
+        one_error(gstereo("run", *SYNTH, "--results", tmp_path, "--save-disp", tmp_path / "d",
                                "--save-disp-format", "tiff"), "--save-disp-format must be one of npy, pfm, png16")
 
     def test_not_writable_fails_before_work(self, tmp_path):
         (tmp_path / "file").write_text("x")
         p = gstereo("run", *SYNTH, "--results", tmp_path / "res", "--save-disp", tmp_path / "file" / "d")
-        one_line_error(p, "--save-disp", "not a writable folder")
+        one_error(p, "--save-disp", "not a writable folder")
         assert not (tmp_path / "res").exists() or not list((tmp_path / "res").glob("*.json"))  # nothing ran
 
     def test_predict_kitti_testing(self, tmp_path):
@@ -106,5 +91,5 @@ class TestSaveDisp:
                     "--max-disp", "8", "--save-disp", tmp_path / "sub")
         assert p.returncode == 0, p.stderr
         assert sorted(x.name for x in (tmp_path / "sub" / "disp_0").iterdir()) == ["000000_10.png", "000001_10.png"]
-        one_line_error(gstereo("predict", "kitti15", "--data-root", tmp_path / "k", "--split", "testing",
+        one_error(gstereo("predict", "kitti15", "--data-root", tmp_path / "k", "--split", "testing",
                                "--save-disp-format", "bmp"), "npy, pfm, png16")

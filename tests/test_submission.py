@@ -16,7 +16,8 @@ from gstereo.errors import GStereoError
 from gstereo.evaluate import RunConfig, build_dataset, make_hints, run_split
 from gstereo.pipelines import PIPELINES
 from gstereo.pipelines.base import Pipeline
-from gstereo.submission import DisparityWriter, default_split, layout_of, method_name, predict_split, read_disparity
+from gstereo.datasets import default_split
+from gstereo.submission import DisparityWriter, layout_of, method_name, predict_split, read_disparity
 from tests.datasets.test_eth3d import CALIB, _write_scene
 from tests.datasets.test_kitti import _write_kitti15
 

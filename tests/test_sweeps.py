@@ -108,12 +108,6 @@ class TestSweepCli:
         assert r.exit_code != 0
 
 
-def _sgm_available() -> bool:
-    from gstereo.pipelines import list_pipelines
-
-    return "sgm" in list_pipelines()
-
-
 @pytest.fixture(scope="module")
 def kitti_lidar_sim(shared_data, tmp_path_factory):
     """SGM on the two shared KITTI 2015 frames with LiDAR-like hints from GT: a density sweep
@@ -121,8 +115,6 @@ def kitti_lidar_sim(shared_data, tmp_path_factory):
     from gstereo.evaluate import run_split
     from tests.conftest import need
 
-    if not _sgm_available():
-        pytest.skip("sgm pipeline not available")
     cfg = RunConfig(dataset="kitti15", data_root=str(need(shared_data, "kitti2015")), model="sgm",
                     hints="lidar-sim", max_disp=128)  # GT max is 78 px on these frames
     res = sweeps.run_sweep("density", cfg, [0.005, 0.01, 0.02, 0.04], results_dir=tmp_path_factory.mktemp("res"),

@@ -9,9 +9,8 @@ import json
 import pytest
 import torch
 
-from tests.conftest import need
-from tests.test_outputs_cli import SYNTH, gstereo, one_line_error
-
+from tests.conftest import gstereo, need, one_error
+from tests.test_outputs_cli import SYNTH
 
 @pytest.mark.parametrize("args,words", [
     (["--guide", "test", "--guidance", "paint"], ["--guidance", "modulation, vpp", "paint"]),
@@ -24,13 +23,11 @@ from tests.test_outputs_cli import SYNTH, gstereo, one_line_error
     (["--guide", "test", "--model", "opencv-sgbm"], ["black box", "--guidance vpp"]),
 ])
 def test_bad_guidance_is_one_line(tmp_path, args, words):
-    one_line_error(gstereo("run", *SYNTH, "--results", tmp_path, *args), *words)
-
+    one_error(gstereo("run", *SYNTH, "--results", tmp_path, *args), *words)
 
 def test_train_rejects_unknown_guidance(tmp_path):
-    one_line_error(gstereo("train", "--model", "psmnet-tiny", "--guide", "train", "--guidance", "paint",
+    one_error(gstereo("train", "--model", "psmnet-tiny", "--guide", "train", "--guidance", "paint",
                            "--out", tmp_path / "t"), "--guidance")
-
 
 def test_wrong_variant_checkpoint_names_its_arguments(tmp_path):
     from gstereo.networks import create_model
@@ -39,8 +36,7 @@ def test_wrong_variant_checkpoint_names_its_arguments(tmp_path):
                tmp_path / "raftstereo-realtime.pth")
     p = gstereo("run", *SYNTH, "--model", "raft-stereo", "--weights", tmp_path / "raftstereo-realtime.pth",
                 "--results", tmp_path)
-    one_line_error(p, "--model raft-stereo-realtime", "--shared_backbone", "--n_downsample 3")
-
+    one_error(p, "--model raft-stereo-realtime", "--shared_backbone", "--n_downsample 3")
 
 def test_vpp_runs_opencv_sgbm_and_raft_stereo(tmp_path):
     for model in ("opencv-sgbm", "raft-stereo-tiny"):
@@ -50,7 +46,6 @@ def test_vpp_runs_opencv_sgbm_and_raft_stereo(tmp_path):
         rec = json.loads(p.stdout)
         assert rec["config"]["guidance"] == "vpp" and rec["config"]["vpp"]["wsize"] == 5
         assert rec["pipeline"]["vpp_inputs"]
-
 
 def test_vpp_guides_opencv_sgbm_on_real_kitti(shared_data, tmp_path):
     root = need(shared_data, "kitti2015")

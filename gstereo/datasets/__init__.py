@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from ..registry import Registry
+from typing import Optional
+
+from ..registry import Registry, import_modules
 from .base import StereoDataset, StereoSample
 
 DATASETS = Registry("dataset")
@@ -19,17 +21,18 @@ def list_datasets() -> list:
     return DATASETS.names()
 
 
+def default_split(name: str) -> Optional[str]:
+    """The split ``create_dataset(name)`` reads when none is given (its constructor's default), e.g.
+    ``trainingQ``; None for a dataset without splits."""
+    import inspect
+
+    _import_all()
+    p = inspect.signature(DATASETS.get(name)).parameters.get("split")
+    return None if p is None or p.default is p.empty else p.default
+
+
 def _import_all() -> None:
-    # Modules register themselves on import; import lazily so a missing optional module
-    # never breaks the others.
-    import importlib
-
-    for mod in ("kitti", "middlebury", "eth3d", "sceneflow", "tartanair", "synthetic", "kitti_raw"):
-        try:
-            importlib.import_module(f"{__name__}.{mod}")
-        except ModuleNotFoundError as e:  # module not written yet
-            if e.name != f"{__name__}.{mod}":
-                raise
+    import_modules(__name__, ("kitti", "middlebury", "eth3d", "sceneflow", "tartanair", "synthetic", "kitti_raw"))
 
 
-__all__ = ["DATASETS", "StereoDataset", "StereoSample", "create_dataset", "list_datasets"]
+__all__ = ["DATASETS", "StereoDataset", "StereoSample", "create_dataset", "default_split", "list_datasets"]

@@ -16,6 +16,7 @@ from typing import Any, Dict, Optional, Sequence, Tuple, Union
 import yaml
 
 from ..errors import GStereoError
+from .schema import validate
 
 PACKAGED = Path(__file__).with_name("experiments.yaml")
 PACKAGE_PARENT = Path(__file__).resolve().parents[2]
@@ -86,8 +87,6 @@ def find_config(path: Optional[Union[str, Path]] = None) -> Path:
 def load_config(path: Optional[Union[str, Path]] = None) -> Config:
     """Load an experiments file and its ``include:`` chain (the including file wins), validated
     against :mod:`.schema` (every section, profiles included)."""
-    from .schema import validate
-
     p = find_config(path)
     data, origin = _load(p, ())
     cfg = Config(data, p, origin)

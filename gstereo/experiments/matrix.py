@@ -23,14 +23,9 @@ from ..networks import shipped
 from ..metrics import split_key
 from .claims import Claim, parse as parse_claims
 from .config import Config, Key, data_root
+from .schema import MODEL_KEYS, NETWORK_KEYS, ROW_KEYS, SPEC_KEYS, SPEC_RUN_KEYS, TRAIN_KEYS
 
 CHECKPOINT = "checkpoint.pt"  # = gstereo.training.loop.CHECKPOINT (tests check they agree)
-SPEC_KEYS = {"dataset", "root", "split", "scenes", "kwargs", "label", "variant", "requires"}
-SPEC_RUN_KEYS = {"hints", "density", "thresholds", "max_disp", "noise", "outliers", "hint_kwargs"}
-ROW_KEYS = {"name", "model", "guide", "fusion", "flags", "ref", "run"}
-MODEL_KEYS = {"net", "weights", "train", "kwargs", "eval_kwargs"}
-TRAIN_KEYS = {"dataset", "guide", "init", "recipe", "density", "guidance"}
-NETWORK_KEYS = {"pipeline", "kwargs", "eval_kwargs"}
 # network options that act only on hints (how they reach the volume, which channels, c's units):
 # a training without hints gives the same weights whatever they are, so its id leaves them out
 HINT_ONLY_OPTIONS = ("guide_mode", "guide_channels", "c_units")
@@ -475,6 +470,12 @@ class _Expander:
         conf["out"] = str(self.results_dir / "checkpoints" / tid)
         conf["init"] = init
         conf["resume"] = True
+        from ..training.loop import TrainConfig
+
+        try:
+            TrainConfig(**conf)  # every rule of a training, the same as for `gstereo train`
+        except GStereoError as e:
+            raise self.cfg.error(path, f"{e} (recipe {rname!r})") from None
         job = Train(tid, alias, conf, needs)
         if register:
             self.trains.setdefault(tid, job)

@@ -9,7 +9,9 @@ write the frame itself. All metrics here are errors: lower is better (↓).
 
 from __future__ import annotations
 
+import functools
 import math
+from dataclasses import dataclass
 from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import pandas as pd
@@ -212,34 +214,65 @@ def _md_grid(table: Table, records: Records, variant: str) -> List[str]:
     return out
 
 
-def latex_table(table: Table, records: Records, variant: str, profile: str = "") -> str:
-    """One table for one evaluation variant as a LaTeX ``table`` with booktabs rules."""
+@dataclass(frozen=True)
+class LatexLayout:
+    """How a LaTeX table is laid out: ``columns`` per metric (``full``: paper, ours, difference; ``compact``:
+    paper, ours; ``ours``), ``fit`` (``none``; ``resize``: scaled to the line width, ``\\usepackage{graphicx}``;
+    ``wide``: a ``table*`` over both columns of a two-column paper)."""
+
+    columns: str = "full"
+    fit: str = "none"
+
+    def __post_init__(self) -> None:
+        check_format(self.columns, tuple(LATEX_COLUMNS), "--latex-columns")
+        check_format(self.fit, LATEX_FITS, "--latex-fit")
+
+    @property
+    def cells(self) -> Tuple[str, ...]:
+        return LATEX_COLUMNS[self.columns]
+
+
+LATEX_COLUMNS = {"full": ("paper", "ours", "delta"), "compact": ("paper", "ours"), "ours": ("ours",)}
+LATEX_FITS = ("none", "resize", "wide")
+_HEAD = {"paper": "paper", "ours": "ours", "delta": "$\\Delta$"}
+
+
+def latex_table(table: Table, records: Records, variant: str, profile: str = "",
+                layout: LatexLayout = LatexLayout()) -> str:
+    """One table for one evaluation variant as a LaTeX ``table`` with booktabs rules, laid out by ``layout``."""
     cap = _escape(_title(table, records, variant, profile, md=False))
     lab = f"\\label{{{table.label}:{variant}}}" if table.label else ""
-    if table.kind == "grid":
-        body = _latex_grid(table, records, variant)
-    else:
-        body = _latex_rows(table, records, variant)
-    return "\n".join(["\\begin{table}[t]", "\\centering", "\\small", *body,
-                      f"\\caption{{{cap}}}{lab}", "\\end{table}"]) + "\n"
+    body = (_latex_grid if table.kind == "grid" else _latex_rows)(table, records, variant, layout.cells)
+    if layout.fit == "resize":
+        body = ["\\resizebox{\\linewidth}{!}{%", *body, "}"]
+    env = "table*" if layout.fit == "wide" else "table"
+    return "\n".join([f"\\begin{{{env}}}[t]", "\\centering", "\\small", *body,
+                      f"\\caption{{{cap}}}{lab}", f"\\end{{{env}}}"]) + "\n"
+
+
+def _latex_cells(p: Any, o: Any, bp: Any, bo: Any, dec: int, cells: Sequence[str]) -> List[str]:
+    """The cells of one metric: paper / ours (best in bold) / difference, as ``cells`` selects."""
+    out = {"paper": _b(_fmt(p, dec), _is_best(p, bp, dec)), "ours": _b(_fmt(o, dec), _is_best(o, bo, dec)),
+           "delta": _delta(o, p, dec)}
+    return [out[c] for c in cells]
 
 
 def _b(s: str, bold: bool) -> str:
     return f"\\textbf{{{s}}}" if bold else s
 
 
-def _latex_rows(table: Table, records: Records, variant: str) -> List[str]:
+def _latex_rows(table: Table, records: Records, variant: str, cells_of: Sequence[str]) -> List[str]:
     t = _rows_table(table, records, variant)
     dec = t["dec"]
-    nf, nc = len(table.flags), len(table.columns)
-    spec = "l" + "c" * nf + "".join(" rrr" for _ in range(nc))
+    nf, nc, w = len(table.flags), len(table.columns), len(cells_of)
+    spec = "l" + "c" * nf + "".join(" " + "r" * w for _ in range(nc))
     out = [f"\\begin{{tabular}}{{{spec}}}", "\\toprule"]
     h1 = ["Model"] + [_escape(f) for f in table.flags]
-    h1 += [f"\\multicolumn{{3}}{{c}}{{{_escape(h)} $\\downarrow$}}" for _, h in table.columns]
+    h1 += [f"\\multicolumn{{{w}}}{{c}}{{{_escape(h)} $\\downarrow$}}" for _, h in table.columns]
     out.append(" & ".join(h1) + " \\\\")
     first = 2 + nf
-    out.append(" ".join(f"\\cmidrule(lr){{{first + 3 * j}-{first + 3 * j + 2}}}" for j in range(nc)))
-    out.append(" & ".join([""] * (1 + nf) + ["paper", "ours", "$\\Delta$"] * nc) + " \\\\")
+    out.append(" ".join(f"\\cmidrule(lr){{{first + w * j}-{first + w * j + w - 1}}}" for j in range(nc)))
+    out.append(" & ".join([""] * (1 + nf) + [_HEAD[c] for c in cells_of] * nc) + " \\\\")
     out.append("\\midrule")
     last_block = None
     for ln in t["lines"]:
@@ -248,34 +281,33 @@ def _latex_rows(table: Table, records: Records, variant: str) -> List[str]:
         if last_block is not None and row.block != last_block:
             out.append("\\midrule")
         if row.block != last_block and blk.name:
-            out.append(f"\\multicolumn{{{1 + nf + 3 * nc}}}{{l}}{{\\emph{{{_escape(blk.name)}}}}} \\\\")
+            out.append(f"\\multicolumn{{{1 + nf + w * nc}}}{{l}}{{\\emph{{{_escape(blk.name)}}}}} \\\\")
         last_block = row.block
         cells = [_escape(row.name)] + ["\\checkmark" if f else "" for f in (row.flags or [0] * nf)]
         for p, o, bp, bo in ln["cells"]:
-            cells += [_b(_fmt(p, dec), _is_best(p, bp, dec)), _b(_fmt(o, dec), _is_best(o, bo, dec)), _delta(o, p, dec)]
+            cells += _latex_cells(p, o, bp, bo, dec, cells_of)
         out.append(" & ".join(c.replace(MISSING, "--") for c in cells) + " \\\\")
     out += ["\\bottomrule", "\\end{tabular}"]
     return out
 
 
-def _latex_grid(table: Table, records: Records, variant: str) -> List[str]:
+def _latex_grid(table: Table, records: Records, variant: str, cells_of: Sequence[str]) -> List[str]:
     dec, groups = _grid_cells(table, records, variant)
     rp, rvals = table.grid_rows
     cp, cvals = table.grid_cols
-    ncol = 3 * len(cvals)
-    out = ["\\begin{tabular}{r" + "".join(" rrr" * len(cvals) for _ in groups) + "}", "\\toprule"]
+    w = len(cells_of)
+    ncol = w * len(cvals)
+    out = ["\\begin{tabular}{r" + "".join((" " + "r" * w) * len(cvals) for _ in groups) + "}", "\\toprule"]
     out.append(" & ".join([""] + [f"\\multicolumn{{{ncol}}}{{c}}{{{_escape(g['group'].name)}}}" for g in groups]) + " \\\\")
     out.append(" ".join(f"\\cmidrule(lr){{{2 + ncol * i}-{1 + ncol * (i + 1)}}}" for i in range(len(groups))))
-    out.append(" & ".join([f"${rp}$"] + [f"\\multicolumn{{3}}{{c}}{{${cp}={cv:g}$}}" for _ in groups for cv in cvals]) + " \\\\")
-    out.append(" & ".join([""] + ["paper", "ours", "$\\Delta$"] * (len(cvals) * len(groups))) + " \\\\")
+    out.append(" & ".join([f"${rp}$"] + [f"\\multicolumn{{{w}}}{{c}}{{${cp}={cv:g}$}}" for _ in groups for cv in cvals]) + " \\\\")
+    out.append(" & ".join([""] + [_HEAD[c] for c in cells_of] * (len(cvals) * len(groups))) + " \\\\")
     out.append("\\midrule")
     for i, rv in enumerate(rvals):
         cells = [f"{rv:g}"]
         for g in groups:
             for j in range(len(cvals)):
-                p, o = g["paper"][i][j], g["ours"][i][j]
-                cells += [_b(_fmt(p, dec), _is_best(p, g["best_paper"], dec)),
-                          _b(_fmt(o, dec), _is_best(o, g["best_ours"], dec)), _delta(o, p, dec)]
+                cells += _latex_cells(g["paper"][i][j], g["ours"][i][j], g["best_paper"], g["best_ours"], dec, cells_of)
         out.append(" & ".join(c.replace(MISSING, "--") for c in cells) + " \\\\")
     out.append("\\midrule")
     base = ["no mod."]
@@ -286,8 +318,10 @@ def _latex_grid(table: Table, records: Records, variant: str) -> List[str]:
     return out
 
 
-def render(matrix: Matrix, records: Records, fmt: str = "markdown", tables: Optional[Sequence[str]] = None) -> str:
-    """Every selected table (``None``/``all``: all of them), one per evaluation variant."""
+def render(matrix: Matrix, records: Records, fmt: str = "markdown", tables: Optional[Sequence[str]] = None,
+           layout: LatexLayout = LatexLayout()) -> str:
+    """Every selected table (``None``/``all``: all of them), one per evaluation variant (LaTeX: laid out by
+    ``layout``)."""
     names = list(matrix.tables) if not tables or "all" in tables else list(tables)
     known = list(matrix.tables) + list(matrix.figures)
     for n in names:
@@ -296,13 +330,24 @@ def render(matrix: Matrix, records: Records, fmt: str = "markdown", tables: Opti
     names = [n for n in names if n in matrix.tables]  # figures are PNGs (plots.save_plots)
     check_format(fmt, TABLE_FORMATS, "format")
     records = records if isinstance(records, pd.DataFrame) else frame(records.values())
-    one = markdown_table if fmt == "markdown" else latex_table
-    parts = [] if fmt == "markdown" else ["% gstereo report: needs \\usepackage{booktabs,amssymb}\n"]
+    one = markdown_table if fmt == "markdown" else functools.partial(latex_table, layout=layout)
+    needs = "booktabs,amssymb" + (",graphicx" if layout.fit == "resize" else "")
+    parts = [] if fmt == "markdown" else [f"% gstereo report: needs \\usepackage{{{needs}}}\n"]
     for n in names:
         table = matrix.tables[n]
         for v in table.variants or ["main"]:
             parts.append(one(table, records, v, matrix.profile))
+        gone = [a for a in matrix.absent if a.owner == f"table {n}"]
+        if gone:
+            parts.append(absent_note(gone, fmt))
     return "\n".join(parts)
+
+
+def absent_note(gone: Sequence[Any], fmt: str = "markdown") -> str:
+    """What a table leaves out here and why (its evaluation sets whose data is absent), under the table."""
+    text = "; ".join(f"{a.variant} ({a.label}): {a.path} not found" for a in gone)
+    text = f"Left out here, data absent (`--data-root DIR` points at the datasets): {text}"
+    return f"{text}\n" if fmt == "markdown" else f"% {text}\n"
 
 
 GENERIC_COLUMNS = ("bad0.5", "bad1", "bad2", "bad3", "bad4", "bad5", "avg", "d1")
@@ -342,7 +387,8 @@ def generic_table(records: Records, fmt: str = "markdown") -> str:
                       "\\caption{All run records}", "\\end{table}"]) + "\n"
 
 
-def report(matrix: Matrix, records: pd.DataFrame, fmt: str = "markdown", tables: Optional[Sequence[str]] = None) -> str:
+def report(matrix: Matrix, records: pd.DataFrame, fmt: str = "markdown", tables: Optional[Sequence[str]] = None,
+           layout: LatexLayout = LatexLayout()) -> str:
     """What ``gstereo report`` prints: ``csv`` / ``json`` the results frame (one row per run and
     region; only the runs of ``tables`` when given), ``markdown`` / ``latex`` the paper's tables
     (:func:`render`) and, without ``tables``, every record (:func:`generic_table`)."""
@@ -351,7 +397,7 @@ def report(matrix: Matrix, records: pd.DataFrame, fmt: str = "markdown", tables:
         if tables:
             records = records[records["run_id"].isin(matrix.select(list(tables)))]
         return records.to_csv(index=False) if fmt == "csv" else records.to_json(orient="records", indent=1) + "\n"
-    text = render(matrix, records, fmt, tables)
+    text = render(matrix, records, fmt, tables, layout)
     return text if tables else text + "\n" + generic_table(records, fmt)
 
 

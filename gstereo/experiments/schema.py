@@ -23,7 +23,14 @@ from typing import Annotated, Any, Dict, List, Optional, Sequence, Tuple, Type, 
 from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError, create_model
 
 from ..errors import GStereoError
-from . import matrix as M
+
+# The keys of each section of an experiments file (the matrix expands them).
+SPEC_KEYS = {"dataset", "root", "split", "scenes", "kwargs", "label", "variant", "requires"}
+SPEC_RUN_KEYS = {"hints", "density", "thresholds", "max_disp", "noise", "outliers", "hint_kwargs"}
+ROW_KEYS = {"name", "model", "guide", "fusion", "flags", "ref", "run"}
+MODEL_KEYS = {"net", "weights", "train", "kwargs", "eval_kwargs"}
+TRAIN_KEYS = {"dataset", "guide", "init", "recipe", "density", "guidance"}
+NETWORK_KEYS = {"pipeline", "kwargs", "eval_kwargs"}
 
 SCHEMA_FILE = Path(__file__).with_name("experiments.schema.json")
 _METRIC = re.compile(r"((all|nog|noc|occ)\.)?(bad\d+(\.\d+)?|avg|d1)")
@@ -75,15 +82,15 @@ def build() -> Type[BaseModel]:
     Run = _from_dataclass("RunFields", RunConfig)
     Recipe = _from_dataclass("Recipe", TrainConfig, {"by_net": (Optional[Dict[str, _from_dataclass("RecipeOverride", TrainConfig)]], None)})
     Str, Dict_ = str, Dict[str, Any]
-    Spec = _section("DatasetSpec", M.SPEC_KEYS | M.SPEC_RUN_KEYS, {
+    Spec = _section("DatasetSpec", SPEC_KEYS | SPEC_RUN_KEYS, {
         "dataset": Str, "root": Str, "split": Str, "scenes": List[str], "kwargs": Dict_, "label": Str,
         "variant": Str, "requires": Str, "hints": Str, "density": Number, "thresholds": List[Number],
         "max_disp": int, "noise": Number, "outliers": Number, "hint_kwargs": Dict_})
-    Train = _section("Training", M.TRAIN_KEYS, {"dataset": Str, "guide": Str, "init": Str, "recipe": Str, "density": Number})
-    Model = _section("Model", M.MODEL_KEYS, {"net": Str, "weights": Str, "train": Train, "kwargs": Dict_, "eval_kwargs": Dict_})
-    Network = _section("Network", M.NETWORK_KEYS, {"pipeline": Str, "kwargs": Dict_, "eval_kwargs": Dict_})
+    Train = _section("Training", TRAIN_KEYS, {"dataset": Str, "guide": Str, "init": Str, "recipe": Str, "density": Number})
+    Model = _section("Model", MODEL_KEYS, {"net": Str, "weights": Str, "train": Train, "kwargs": Dict_, "eval_kwargs": Dict_})
+    Network = _section("Network", NETWORK_KEYS, {"pipeline": Str, "kwargs": Dict_, "eval_kwargs": Dict_})
     Fusion = create_model("Fusion", __config__=ConfigDict(extra="allow", strict=True), name=(str, ...), requires=(Optional[str], None))
-    Row = _section("Row", M.ROW_KEYS, {"name": Str, "model": Str, "guide": Str, "fusion": Union[str, Fusion],
+    Row = _section("Row", ROW_KEYS, {"name": Str, "model": Str, "guide": Str, "fusion": Union[str, Fusion],
                                        "flags": List[Union[bool, int]], "ref": List[Optional[Number]], "run": Run})
     Block = _section("Block", ("name", "eval", "bold", "rows"), {"name": Str, "eval": Str, "bold": bool, "rows": List[Row]})
     Column = create_model("Column", __config__=_CONFIG, key=(Metric, ...), header=(Optional[str], None))

@@ -17,11 +17,13 @@ official test code, ``"bottom_right"``, or ``"centred"`` as RAFT-Stereo's demo).
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+
+from ..registry import check_options
 
 # where padding goes: PSMNet's test script (top and right), bottom and right, or centred on both axes
 # (RAFT-Stereo's demo.py / evaluate_stereo.py: InputPadder, mode "sintel")
@@ -99,10 +101,36 @@ def soft_argmin(cost: torch.Tensor, disparities: torch.Tensor) -> torch.Tensor:
     return torch.einsum("bdhw,d->bhw", p, disparities.to(p.dtype)).unsqueeze(1)
 
 
+def build_model_with_cfg(cls: Callable[[Dict[str, Any]], nn.Module], variant: str,
+                         default_cfgs: Mapping[str, Mapping[str, Any]], overrides: Mapping[str, Any],
+                         pretrained_cfgs: Optional[Mapping[str, Mapping[str, Any]]] = None,
+                         tuples: Sequence[str] = ()) -> nn.Module:
+    """timm's pattern: ``cls(cfg)`` of ``variant``, whose ``cfg`` is its architecture ``default_cfgs[variant]``
+    with the user's ``overrides`` (``--model-opt``: known keys only, numbers as numbers, one-line errors),
+    ``name`` and the values of ``tuples`` as tuples. ``pretrained_cfgs[variant]`` (paper, code, official weight
+    files: provenance, never options nor part of a run's id) becomes ``model.pretrained_cfg``."""
+    defaults = default_cfgs[variant]
+    check_options(overrides, defaults, f"{variant} (--model-opt)", numbers_only=True)
+    cfg = dict(defaults, **overrides, name=variant)
+    for key in tuples:
+        if cfg.get(key) is not None:
+            cfg[key] = tuple(cfg[key])
+    model = cls(cfg)
+    model.pretrained_cfg = dict((pretrained_cfgs or {}).get(variant, {}))
+    return model
+
+
 class StereoNet(nn.Module):
-    """Base class of gstereo's networks; subclasses set ``self.cfg`` and implement ``predict_padded``."""
+    """Base class of gstereo's networks; subclasses set ``self.cfg`` and implement ``predict_padded``.
+
+    Declared for the pipeline around it: ``bytes_per_voxel`` (memory per pixel x disparity of its 4D
+    volume, :mod:`gstereo.memory`; None: no estimate), ``vpp_inputs`` and ``context_from_original`` (under
+    VPP: which image each part reads; True: the context encoder reads the original left image)."""
 
     cfg: Dict[str, Any]
+    bytes_per_voxel: Optional[float] = None
+    vpp_inputs: Dict[str, str] = {"network": "VPP pair"}
+    context_from_original: bool = False
 
     def predict_padded(
         self,

@@ -53,12 +53,13 @@ def sha256_file(path: PathLike, chunk: int = 1 << 20) -> str:
 
 
 def _where_from(model: Optional[nn.Module]) -> str:
-    cfg = getattr(model, "cfg", None) or {}
-    files = cfg.get("weights")
+    name = (getattr(model, "cfg", None) or {}).get("name", "the model")
+    origin = getattr(model, "pretrained_cfg", None) or {}
+    files = origin.get("weights")
     if not files:
-        return f"train {cfg.get('name', 'the model')} with `gstereo train` to get weights"
+        return f"train {name} with `gstereo train` to get weights"
     names = ", ".join(files.values()) if isinstance(files, dict) else str(files)
-    return f"official {cfg.get('name', 'model')} weights ({names}) come from {cfg.get('source', 'the authors')}"
+    return f"official {name} weights ({names}) come from {origin.get('source', 'the authors')}"
 
 
 def _numpy_globals() -> List[Any]:

@@ -27,7 +27,7 @@ Follows the Caffe original:
   resolution) joined at 1/2, residuals at 1/4, 1/2, 1/1 with learned upsampling, final = max(d + res0, 0);
   run twice with the same weights at test time (i2);
 - input times 1/255 (gstereo's [0, 1] images are exactly that) minus a per-channel mean;
-  L1 losses; Adam lr 4e-5 halved at 80k/130k iterations, wd 4e-4, crops 350x694 (``cfg["train"]``).
+  L1 losses; Adam lr 4e-5 halved at 80k/130k iterations, wd 4e-4, crops 350x694 (recipe ``iresnet-sceneflow``).
 
 Differs: the Caffe DataAugmentation layer subtracts a dataset mean recomputed over 1000 images,
 here each view's own per-channel mean is subtracted; Caffe resizes inputs to a multiple of 64
@@ -49,30 +49,26 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from ..errors import GStereoError
-from ..registry import check_options
 from ..guidance import RESAMPLE_MODES, guide
 from . import MODELS
-from .base import StereoNet, check_inputs
+from .base import StereoNet, build_model_with_cfg, check_inputs
 from .correlation import band_correlation
-
-_TRAIN = dict(optimizer="adam", lr=4e-5, betas=(0.9, 0.999), weight_decay=4e-4,
-              lr_halved_at=(80_000, 130_000), loss="l1", crop=(350, 694))
 
 # DES outputs 1/64 .. 1/1 (7), DRS outputs 1/4, 1/2, 1/1 (3): train mode returns all 10.
 _LOSS_WEIGHTS = (0.2, 0.2, 0.2, 0.2, 0.2, 0.5, 1.0, 0.5, 0.5, 1.0)
 
 default_cfgs: Dict[str, Dict[str, Any]] = {
     "iresnet": dict(width=1.0, max_disp=192, corr_disp=40, fc_disp=20, corr_stride=4, refine_iters=2,
-                    guide_mode="nearest", guide_channels="all",
-                    multiple=64, pad="bottom_right", mean=None, std=None, input_scale="1/255", mean_subtraction="per image, per channel",
-                    loss_weights=_LOSS_WEIGHTS, train=_TRAIN, weights=None, sha256=None,
-                    paper="Liang et al., CVPR 2018", source="leonzfa/iResNet (Caffe), re-implemented"),
+                    guide_mode="nearest", guide_channels="all", multiple=64, pad="bottom_right", mean=None, std=None,
+                    loss_weights=_LOSS_WEIGHTS),
     "iresnet-tiny": dict(width=0.25, max_disp=192, corr_disp=40, fc_disp=20, corr_stride=4, refine_iters=2,
-                         guide_mode="nearest", guide_channels="all",
-                         multiple=64, pad="bottom_right", mean=None, std=None, input_scale="1/255", mean_subtraction="per image, per channel",
-                         loss_weights=_LOSS_WEIGHTS, train=dict(_TRAIN, lr=1e-3, crop=(128, 256)),
-                         weights=None, sha256=None,
-                         paper="Liang et al., CVPR 2018", source="gstereo preset: 1/4 channels"),
+                         guide_mode="nearest", guide_channels="all", multiple=64, pad="bottom_right", mean=None,
+                         std=None, loss_weights=_LOSS_WEIGHTS),
+}
+# Provenance, not options (inputs: x / 255, the mean of each image and channel subtracted).
+pretrained_cfgs: Dict[str, Dict[str, Any]] = {
+    "iresnet": dict(paper="Liang et al., CVPR 2018", source="leonzfa/iResNet (Caffe), re-implemented"),
+    "iresnet-tiny": dict(paper="Liang et al., CVPR 2018", source="gstereo preset: 1/4 channels"),
 }
 
 
@@ -297,14 +293,7 @@ class IResNet(StereoNet):
 
 
 def _create(name: str, **overrides: Any) -> IResNet:
-    unknown = sorted(set(overrides) - set(default_cfgs[name]))
-    if unknown:
-        raise GStereoError(f"unknown {name} option(s) {unknown}; known: {sorted(default_cfgs[name])}")
-    check_options(overrides, default_cfgs[name], f"{name} (--model-opt)", numbers_only=True)  # maxdisp=abc: one line
-    cfg = dict(default_cfgs[name])
-    cfg.update(overrides)
-    cfg["name"] = name
-    return IResNet(cfg)
+    return build_model_with_cfg(IResNet, name, default_cfgs, overrides, pretrained_cfgs)
 
 
 @MODELS.register("iresnet")

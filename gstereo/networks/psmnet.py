@@ -39,9 +39,9 @@ from torch.nn.modules.utils import _triple
 
 from .. import guidance
 from ..errors import GStereoError
-from ..registry import check_options
+from ..memory import PSMNET_BYTES_AT_WIDTH_32
 from . import MODELS
-from .base import StereoNet, soft_argmin
+from .base import StereoNet, build_model_with_cfg, soft_argmin
 
 _PAPER = "Chang and Chen, Pyramid Stereo Matching Network, CVPR 2018"
 _SOURCE = "https://github.com/JiaRenChang/PSMNet (README: Google Drive links)"
@@ -51,18 +51,19 @@ default_cfgs: Dict[str, Dict[str, Any]] = {
         maxdisp=192, width=32, blocks=(3, 16, 3, 3), hourglasses=3, regression="full",
         mean=(0.485, 0.456, 0.406), std=(0.229, 0.224, 0.225), multiple=16, pad="top_right",
         volume_stride=4, loss_weights=(0.5, 0.7, 1.0), guide_mode="nearest", align_corners="demo",
-        paper=_PAPER, source=_SOURCE, license="MIT",
-        weights={"sceneflow": "pretrained_sceneflow.tar", "kitti2015": "pretrained_model_KITTI2015.tar",
-                 "kitti2012": "pretrained_model_KITTI2012.tar"},
-        weights_sha256=None,
     ),
     "psmnet-tiny": dict(
         maxdisp=192, width=8, blocks=(1, 2, 1, 1), hourglasses=1, regression="quarter",
         mean=(0.485, 0.456, 0.406), std=(0.229, 0.224, 0.225), multiple=16, pad="top_right",
         volume_stride=4, loss_weights=(1.0,), guide_mode="nearest", align_corners=False,
-        paper=_PAPER + " (gstereo small preset)", source="gstereo", license="MIT",
-        weights=None, weights_sha256=None,
     ),
+}
+# Provenance, not options: where each variant comes from and its official weight files.
+pretrained_cfgs: Dict[str, Dict[str, Any]] = {
+    "psmnet": dict(paper=_PAPER, source=_SOURCE, license="MIT",
+                   weights={"sceneflow": "pretrained_sceneflow.tar", "kitti2015": "pretrained_model_KITTI2015.tar",
+                            "kitti2012": "pretrained_model_KITTI2012.tar"}),
+    "psmnet-tiny": dict(paper=_PAPER + " (gstereo small preset)", source="gstereo", license="MIT"),
 }
 
 
@@ -427,6 +428,11 @@ class PSMNet(StereoNet):
 
     MAXDISP_STEP = 16
 
+    @property
+    def bytes_per_voxel(self) -> float:
+        """Memory per pixel x disparity of a pair (:mod:`gstereo.memory`): it scales with the feature width."""
+        return PSMNET_BYTES_AT_WIDTH_32 * float(self.cfg["width"]) / 32.0
+
     def __init__(self, cfg: Dict[str, Any]):
         super().__init__()
         if cfg["maxdisp"] % self.MAXDISP_STEP or cfg["maxdisp"] <= 0:
@@ -561,15 +567,8 @@ class PSMNet(StereoNet):
 
 
 def _create(variant: str, **overrides: Any) -> PSMNet:
-    unknown = sorted(set(overrides) - set(default_cfgs[variant]))
-    if unknown:
-        raise GStereoError(f"unknown {variant} option(s) {unknown}; known: {sorted(default_cfgs[variant])}")
-    check_options(overrides, default_cfgs[variant], f"{variant} (--model-opt)", numbers_only=True)  # maxdisp=abc: one line
-    cfg = dict(default_cfgs[variant], **overrides, name=variant)
-    for key in ("blocks", "loss_weights", "mean", "std"):
-        if cfg.get(key) is not None:
-            cfg[key] = tuple(cfg[key])
-    return PSMNet(cfg)
+    return build_model_with_cfg(PSMNet, variant, default_cfgs, overrides, pretrained_cfgs,
+                                tuples=("blocks", "loss_weights", "mean", "std"))
 
 
 @MODELS.register("psmnet")

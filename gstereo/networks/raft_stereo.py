@@ -35,7 +35,7 @@ import torch.nn as nn
 from .. import guidance
 from ..errors import GStereoError
 from . import MODELS
-from .base import PAD_SIDES, InputPadder, StereoNet, check_inputs, normalize
+from .base import PAD_SIDES, InputPadder, StereoNet, build_model_with_cfg, check_inputs, normalize
 from .raft_blocks import (BasicEncoder, BasicMultiUpdateBlock, CorrPyramid1D, MultiBasicEncoder, ResidualBlock,
                           convex_upsample, correlation)
 
@@ -46,17 +46,22 @@ _BASE: Dict[str, Any] = dict(
     shared_backbone=False, corr_levels=4, corr_radius=4, iters=32, train_iters=16, gamma=0.9,
     widths=(64, 96, 128), fdim=256, motion=(64, 128), head=256, maxdisp=700,
     mean=(0.5, 0.5, 0.5), std=(0.5, 0.5, 0.5), multiple=32, pad="centred", guide_mode="nearest", c_units="volume",
-    paper=_PAPER, source=_SOURCE, license="MIT", weights=None,
 )
 default_cfgs: Dict[str, Dict[str, Any]] = {
-    "raft-stereo": dict(_BASE, weights={"sceneflow": "raftstereo-sceneflow.pth",
-                                        "middlebury": "raftstereo-middlebury.pth", "eth3d": "raftstereo-eth3d.pth"}),
-    "raft-stereo-realtime": dict(_BASE, shared_backbone=True, n_downsample=3, n_gru_layers=2, slow_fast_gru=True,
-                                 iters=7, weights={"realtime": "raftstereo-realtime.pth"}),
-    "raft-stereo-rvc": dict(_BASE, context_norm="instance", weights={"rvc": "iraftstereo_rvc.pth"}),
+    "raft-stereo": dict(_BASE),
+    "raft-stereo-realtime": dict(_BASE, shared_backbone=True, n_downsample=3, n_gru_layers=2, slow_fast_gru=True, iters=7),
+    "raft-stereo-rvc": dict(_BASE, context_norm="instance"),
     "raft-stereo-tiny": dict(_BASE, hidden_dims=(32, 32, 32), n_downsample=3, widths=(16, 24, 32),
-                             fdim=64, motion=(32, 48), head=64, iters=8, train_iters=4, maxdisp=192,
-                             paper=_PAPER + " (gstereo small preset)", source="gstereo"),
+                             fdim=64, motion=(32, 48), head=64, iters=8, train_iters=4, maxdisp=192),
+}
+# Provenance, not options: where each variant comes from and its official weight files.
+_ORIGIN = dict(paper=_PAPER, source=_SOURCE, license="MIT")
+pretrained_cfgs: Dict[str, Dict[str, Any]] = {
+    "raft-stereo": dict(_ORIGIN, weights={"sceneflow": "raftstereo-sceneflow.pth",
+                                          "middlebury": "raftstereo-middlebury.pth", "eth3d": "raftstereo-eth3d.pth"}),
+    "raft-stereo-realtime": dict(_ORIGIN, weights={"realtime": "raftstereo-realtime.pth"}),
+    "raft-stereo-rvc": dict(_ORIGIN, weights={"rvc": "iraftstereo_rvc.pth"}),
+    "raft-stereo-tiny": dict(_ORIGIN, paper=_PAPER + " (gstereo small preset)", source="gstereo"),
 }
 # The arguments each variant needs, in the reference's own words (README.md of R).
 _NEEDS = {
@@ -76,7 +81,17 @@ class RAFTStereo(StereoNet):
 
     def __init__(self, cfg: Dict[str, Any]):
         super().__init__()
-        self.cfg = cfg
+        for key in ("iters", "train_iters"):
+            if isinstance(cfg[key], bool) or not isinstance(cfg[key], int) or cfg[key] < 1:
+                raise GStereoError(f"{cfg.get('name', 'raft-stereo')} {key} must be an integer >= 1, got {cfg[key]!r}")
+        if cfg["guide_mode"] not in ("average", "nearest"):
+            raise GStereoError(f"guide_mode must be average or nearest, got {cfg['guide_mode']!r}")
+        if cfg["c_units"] not in ("volume", "image"):
+            raise GStereoError(f"c_units must be volume (c at 1/s, the reference) or image (c / s), got {cfg['c_units']!r}")
+        if cfg["pad"] not in PAD_SIDES:
+            raise GStereoError(f"pad must be one of {', '.join(PAD_SIDES)}, got {cfg['pad']!r}")
+        n = cfg["train_iters"]  # RAFT-Stereo's sequence loss: prediction i of n weighs gamma^(n - 1 - i)
+        self.cfg = cfg = dict(cfg, loss_weights=tuple(cfg["gamma"] ** (n - 1 - i) for i in range(n)))
         dims, n_gru = list(cfg["hidden_dims"]), cfg["n_gru_layers"]
         self.cnet = MultiBasicEncoder(dims, cfg["context_norm"], cfg["n_downsample"], cfg["widths"])
         planes = cfg["corr_levels"] * (2 * cfg["corr_radius"] + 1)
@@ -197,25 +212,8 @@ def checkpoint_variant(sd: Mapping[str, Any]) -> Optional[str]:
 
 
 def _create(variant: str, **overrides: Any) -> RAFTStereo:
-    unknown = sorted(set(overrides) - set(default_cfgs[variant]))
-    if unknown:
-        raise GStereoError(f"unknown {variant} option(s) {unknown}; known: {sorted(default_cfgs[variant])}")
-    cfg = dict(default_cfgs[variant], **overrides, name=variant)
-    for key in ("iters", "train_iters"):
-        if isinstance(cfg[key], bool) or not isinstance(cfg[key], int) or cfg[key] < 1:
-            raise GStereoError(f"{variant} {key} must be an integer >= 1, got {cfg[key]!r}")
-    if cfg["guide_mode"] not in ("average", "nearest"):
-        raise GStereoError(f"guide_mode must be average or nearest, got {cfg['guide_mode']!r}")
-    if cfg["c_units"] not in ("volume", "image"):
-        raise GStereoError(f"c_units must be volume (c at 1/s, the reference) or image (c / s), got {cfg['c_units']!r}")
-    if cfg["pad"] not in PAD_SIDES:
-        raise GStereoError(f"pad must be one of {', '.join(PAD_SIDES)}, got {cfg['pad']!r}")
-    for key in ("hidden_dims", "widths", "motion", "mean", "std"):
-        cfg[key] = tuple(cfg[key])
-    # RAFT-Stereo's sequence loss: prediction i of n weighs gamma^(n - 1 - i)
-    n = cfg["train_iters"]
-    cfg["loss_weights"] = tuple(cfg["gamma"] ** (n - 1 - i) for i in range(n))
-    return RAFTStereo(cfg)
+    return build_model_with_cfg(RAFTStereo, variant, default_cfgs, overrides, pretrained_cfgs,
+                                tuples=("hidden_dims", "widths", "motion", "mean", "std"))
 
 
 def _register(variant: str, doc: str) -> None:

@@ -16,7 +16,6 @@ steps (a test re-runs those), and its sha256.
 
 from __future__ import annotations
 
-import argparse
 import difflib
 import functools
 import json
@@ -149,25 +148,7 @@ def export(matrix: Any, out: Path = WEIGHTS_DIR) -> List[Path]:
     return written
 
 
-def main(argv: Optional[List[str]] = None) -> None:
-    import sys
+if __name__ == "__main__":  # pragma: no cover  (the command the manifest records; it reads a matrix)
+    from ..experiments.ship import main
 
-    from ..experiments import load_matrix
-
-    ap = argparse.ArgumentParser(prog="python -m gstereo.networks.shipped", description=export.__doc__)
-    ap.add_argument("--results", required=True, help=f"results folder of `{RETRAIN}`")
-    ap.add_argument("--config", default=None, help="experiments file (default ./experiments.yaml, else the packaged copy)")
-    ap.add_argument("--profile", default=None, help="profile that lists the shipped weights (default: the file's, cpu)")
-    ap.add_argument("--out", default=str(WEIGHTS_DIR), help="folder to write (default: the package's)")
-    args = ap.parse_args(argv)
-    try:
-        m = load_matrix(args.config, args.profile, Path(args.results), retrain=True)
-        for p in export(m, Path(args.out)):
-            print(f"wrote {p}")
-    except GStereoError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
-
-
-if __name__ == "__main__":  # pragma: no cover
     main()

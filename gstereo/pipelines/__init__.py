@@ -6,9 +6,7 @@ fusion baselines (``"marin"``, ``"martins"``) wrap another pipeline. See :class:
 
 from __future__ import annotations
 
-import importlib
-
-from ..registry import Registry
+from ..registry import Registry, import_modules
 from .base import Pipeline
 
 PIPELINES = Registry("model")
@@ -20,18 +18,22 @@ def create_pipeline(name: str, **kwargs) -> Pipeline:
     return PIPELINES.create(name, **kwargs)
 
 
+def takes(name: str, arg: str) -> bool:
+    """Whether pipeline ``name``'s factory names keyword ``arg`` (what the runner offers: the run's
+    ``device`` and ``search_range``; SGM takes neither)."""
+    import inspect
+
+    _import_all()
+    return arg in inspect.signature(PIPELINES.get(name)).parameters
+
+
 def list_pipelines() -> list:
     _import_all()
     return PIPELINES.names()
 
 
 def _import_all() -> None:
-    for mod in ("sgm", "nets", "fusion", "mccnn_sgm", "opencv_sgbm"):
-        try:
-            importlib.import_module(f"{__name__}.{mod}")
-        except ModuleNotFoundError as e:
-            if e.name != f"{__name__}.{mod}":
-                raise
+    import_modules(__name__, ("sgm", "nets", "fusion", "mccnn_sgm", "opencv_sgbm"))
 
 
-__all__ = ["PIPELINES", "Pipeline", "create_pipeline", "list_pipelines"]
+__all__ = ["PIPELINES", "Pipeline", "create_pipeline", "list_pipelines", "takes"]

@@ -1,8 +1,8 @@
-"""The pipeline interface: (left, right, hints) -> dense disparity."""
+"""The pipeline interface: (left, right, hints) -> dense disparity, and what a pipeline declares about itself."""
 
 from __future__ import annotations
 
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -11,10 +11,20 @@ class Pipeline:
     """Base class of SGM, networks and fusion baselines.
 
     Subclasses implement :meth:`predict`; ``describe`` feeds the run record (parameters,
-    weights file and hash) so a record says everything needed to redo the run.
+    weights file and hash) so a record says everything needed to redo the run. What the runner needs to
+    know is declared here, never probed: ``batch_size`` (pairs per :meth:`predict_batch`),
+    ``bytes_per_voxel`` and :meth:`volume_disparities` (the memory check of :mod:`gstereo.memory`; None: no
+    estimate), ``memory_hint`` (how to need less), :attr:`vpp_inputs`.
     """
 
     name: str = "pipeline"
+    batch_size: int = 1
+    bytes_per_voxel: Optional[float] = None  # bytes per pixel x disparity of one pair's volume
+    memory_hint: str = "lower --max-disp, or use smaller images (a lower-resolution split, e.g. Middlebury trainingQ)"
+
+    def volume_disparities(self, max_disp: int) -> int:
+        """Disparities of the volume a pair with search range ``max_disp`` (px) builds (a network: its own)."""
+        return max_disp
 
     def prepare(self, sample: Any) -> None:
         """Called by the runner with each :class:`~gstereo.datasets.StereoSample` before
@@ -43,6 +53,11 @@ class Pipeline:
             (H, W) float32 disparity, dense (every pixel has a value).
         """
         raise NotImplementedError
+
+    def predict_batch(self, pairs: Sequence[Tuple[np.ndarray, np.ndarray, Optional[np.ndarray], Optional[np.ndarray]]],
+                      k: float, c: float, max_disps: Sequence[int]) -> List[np.ndarray]:
+        """:meth:`predict` of each ``(left, right, hints, mask)`` with its search range; a network batches them."""
+        return [self.predict(left, right, g, m, k, c, md) for (left, right, g, m), md in zip(pairs, max_disps)]
 
     #: Which image each part of the matcher sees under ``--guidance vpp`` (recorded in the run record).
     vpp_inputs: Dict[str, str] = {"matcher": "VPP pair"}

@@ -48,13 +48,9 @@ def _for_base(base: str, kw: Dict[str, Any]) -> Dict[str, Any]:
     """``kw`` without the runner's offers (:data:`_OFFERED`: the run's device and search range) that
     the base's factory does not name, or that are None: a fused PSMNet searches the run's range, as
     PSMNet alone does."""
-    import inspect
+    from . import takes
 
-    from . import PIPELINES, list_pipelines
-
-    list_pipelines()
-    params = inspect.signature(PIPELINES.get(base)).parameters
-    return {k: v for k, v in kw.items() if k not in _OFFERED or (k in params and v is not None)}
+    return {k: v for k, v in kw.items() if k not in _OFFERED or (takes(base, k) and v is not None)}
 
 
 class _Fusion(Pipeline):
@@ -66,6 +62,17 @@ class _Fusion(Pipeline):
         self.base_name = base
         self.base = create_pipeline(base, **_for_base(base, dict(base_kwargs or {})))
         self.guide_base = bool(guide_base)
+
+    @property
+    def bytes_per_voxel(self) -> Optional[float]:
+        return self.base.bytes_per_voxel
+
+    def volume_disparities(self, max_disp: int) -> int:
+        return self.base.volume_disparities(max_disp)
+
+    @property
+    def memory_hint(self) -> str:
+        return self.base.memory_hint
 
     def _stereo(self, left, right, hints, hint_mask, k, c, max_disp) -> np.ndarray:
         if self.guide_base and hints is not None and hint_mask is not None:

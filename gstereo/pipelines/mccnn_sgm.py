@@ -23,6 +23,7 @@ import torch
 
 from ..errors import GStereoError
 from ..guidance import modulate
+from ..memory import MCCNN_SGM_BYTES
 from ..sgm import SGMParams, modulate_cost, sgm_from_cost, to_gray
 from ..networks.mccnn import cosine_volume, load_mccnn, resolve_weights, rgb_to_gray, standardize
 from . import PIPELINES
@@ -50,6 +51,10 @@ class McCnnSgm(Pipeline):
     """
 
     name = "mccnn-sgm"
+    bytes_per_voxel = MCCNN_SGM_BYTES
+
+    def volume_disparities(self, max_disp: int) -> int:
+        return int(self.max_disp or max_disp)
 
     def __init__(
         self,

@@ -141,12 +141,21 @@ class NetworkPipeline(Pipeline):
 
     @property
     def vpp_inputs(self) -> Dict[str, str]:
-        return getattr(self.model, "vpp_inputs", {"network": "VPP pair"})
+        return self.model.vpp_inputs
+
+    @property
+    def bytes_per_voxel(self) -> Optional[float]:
+        return self.model.bytes_per_voxel
+
+    def volume_disparities(self, max_disp: int) -> int:
+        return int(self.model.cfg.get("maxdisp", max_disp))
+
+    memory_hint = "lower --model-opt maxdisp or --batch-size, or use smaller images"
 
     def predict_vpp(self, left, right, vpp_left, vpp_right, max_disp=192) -> np.ndarray:
         """The painted pair through the network; a network with ``context_from_original`` (RAFT-Stereo)
         reads the original left image in its context encoder."""
-        ctx = [left] if getattr(self.model, "context_from_original", False) else None
+        ctx = [left] if self.model.context_from_original else None
         return self._forward([(vpp_left, vpp_right, None, None)], 10.0, 1.0, ctx)[0]
 
     def predict(self, left, right, hints=None, hint_mask=None, k=10.0, c=1.0, max_disp=192) -> np.ndarray:
@@ -157,9 +166,11 @@ class NetworkPipeline(Pipeline):
         """
         return self._forward([(left, right, hints, hint_mask)], k, c)[0]
 
-    def predict_batch(self, pairs: Sequence[Pair], k: float = 10.0, c: float = 1.0) -> List[np.ndarray]:
+    def predict_batch(self, pairs: Sequence[Pair], k: float = 10.0, c: float = 1.0,
+                      max_disps: Sequence[int] = ()) -> List[np.ndarray]:
         """Predict a list of ``(left, right, hints, mask)`` (hints/mask may be None), ``batch_size``
-        at a time; pairs of different sizes go in separate forwards. Returns (H, W) float32 each."""
+        at a time; pairs of different sizes go in separate forwards. Returns (H, W) float32 each. The
+        search range is the model's (see :meth:`predict`)."""
         out: List[Optional[np.ndarray]] = [None] * len(pairs)
         by_size: Dict[Tuple[int, ...], List[int]] = {}
         for i, p in enumerate(pairs):

@@ -6,6 +6,7 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
+from ..memory import SGM_BYTES
 from ..sgm import SGMParams, preset_params, sgm
 from . import PIPELINES
 from .base import Pipeline
@@ -15,6 +16,7 @@ class SGMPipeline(Pipeline):
     """Census + 8-path SGM; hints modulate the cost with the paper's dissimilarity form."""
 
     name = "sgm"
+    bytes_per_voxel = SGM_BYTES
 
     def __init__(self, params: SGMParams, preset: Optional[str] = None):
         self.params, self.preset = params, preset

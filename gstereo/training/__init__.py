@@ -4,8 +4,8 @@ Modules: :mod:`.recipes` (named schedules), :mod:`.losses`, :mod:`.data` (crops 
 fly, resumable DistributedSampler), :mod:`.distributed` (torchrun / DDP), :mod:`.loop`.
 """
 
-from .loop import CHECKPOINT, GUIDES, TrainConfig, Trainer, train
+from .loop import CHECKPOINT, GUIDES, TrainConfig, Trainer, summary, train
 from .recipes import RECIPES, Recipe, get_recipe, list_recipes
 
 __all__ = ["CHECKPOINT", "GUIDES", "RECIPES", "Recipe", "TrainConfig", "Trainer", "get_recipe", "list_recipes",
-           "train"]
+           "summary", "train"]

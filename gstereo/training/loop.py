@@ -18,7 +18,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 import torch
@@ -58,7 +58,7 @@ class TrainConfig:
     ``density`` of the image, pixels without GT dropped; ``None`` = the paper's 5%, KITTI 15%),
     modulating with ``k``, ``c`` (full-resolution px). ``init``: checkpoint whose weights start the
     run (fine-tuning). ``epochs`` / ``steps`` / ``batch_size`` / ``lr`` / ``crop`` override the
-    recipe; ``max_minutes`` stops (and saves) early. ``amp`` ``None`` = the recipe's default, where
+    recipe (``crop``: (H, W) or ``"HxW"``); ``max_minutes`` stops (and saves) early. ``amp`` ``None`` = the recipe's default, where
     bf16 is native (:func:`gstereo.precision.bf16_native`; float32 on CPUs that emulate it).
     ``resume``: continue ``<out>/checkpoint.pt`` when it exists (a finished run returns at once).
     ``save_every``: steps between checkpoints (0: only at the end). ``threads``: torch CPU threads.
@@ -91,7 +91,7 @@ class TrainConfig:
     max_minutes: Optional[float] = None
     batch_size: Optional[int] = None
     lr: Optional[float] = None
-    crop: Optional[Tuple[int, int]] = None
+    crop: Union[Tuple[int, int], str, None] = None
     seed: int = 0
     device: str = "cpu"
     amp: Optional[bool] = None
@@ -102,6 +102,31 @@ class TrainConfig:
     threads: Optional[int] = None
     log_every: Optional[int] = None
     progress: bool = True
+
+    def __post_init__(self) -> None:
+        """Every rule of a training's options, for the CLI, the experiments file and Python alike."""
+        if self.guide not in GUIDES:
+            raise GStereoError(f"--guide must be one of {', '.join(GUIDES)} for training, got {self.guide!r}")
+        if self.density is not None and not 0.0 < self.density <= 1.0:
+            raise GStereoError(f"hint density must be in (0, 1], got {self.density}")
+        from ..vpp import check_guidance
+
+        check_guidance(self.guidance)
+        if self.guidance == "vpp" and self.guide != "train":
+            raise GStereoError("--guidance vpp in training paints hints into the crops: it needs --guide train")
+        if self.guidance != "vpp" and self.vpp:
+            raise GStereoError(f"VPP options {sorted(self.vpp)} given with --guidance modulation")
+        for key in ("epochs", "steps", "batch_size", "log_every", "lr", "max_minutes", "k", "c"):
+            v = getattr(self, key)
+            if v is not None and not (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0):
+                raise GStereoError(f"--{key.replace('_', '-')} must be > 0, got {v}")
+        if isinstance(self.crop, str):
+            h, sep, w = self.crop.lower().partition("x")
+            if not sep or not h.isdigit() or not w.isdigit():
+                raise GStereoError(f"--crop takes HxW with positive sizes, e.g. 256x512, got {self.crop!r}")
+            self.crop = (int(h), int(w))
+        if self.crop is not None and (len(self.crop) != 2 or min(self.crop) < 1):
+            raise GStereoError(f"--crop takes HxW with positive sizes, e.g. 256x512, got {self.crop!r}")
 
     def to_dict(self) -> Dict[str, Any]:
         d = asdict(self)
@@ -117,8 +142,25 @@ def train(cfg: TrainConfig, on_step: Optional[StepFn] = None) -> Path:
     trainer = Trainer(cfg)
     try:
         return trainer.fit(on_step)
+    except ValueError as e:  # BatchNorm in train mode on a single value per channel
+        if "Expected more than 1 value per channel" not in str(e):
+            raise
+        raise GStereoError(f"--batch-size {cfg.batch_size or 'of the recipe'} is too small for {cfg.model} at this "
+                           "crop: one of its BatchNorm layers sees a single value per channel; use --batch-size 2 or "
+                           "more, or a larger --crop") from None
     finally:
         D.cleanup(trainer.info)
+
+
+def summary(path: Path) -> str:
+    """One line on a training's checkpoint: step, loss, train EPE, time, speed, whether it finished."""
+    from ..networks.checkpoints import load_state
+
+    st = load_state(path)
+    m = st["metrics"]
+    return (f"{path}: step {st['step']}/{st['total_steps']} (epoch {st['epoch']}), loss {m['loss']:.4f}, "
+            f"train EPE {m['epe']:.3f} px, {m['seconds']:.0f} s, {m['pairs_per_s']:.2f} pairs/s"
+            + ("" if st["finished"] else " -- stopped early: --resume continues it"))
 
 
 TRAINING_STATE = ("optimizer", "scheduler", "scaler", "rng")  # what only continuing a training needs
@@ -168,22 +210,9 @@ class Trainer:
     """
 
     def __init__(self, cfg: TrainConfig, model: Optional[torch.nn.Module] = None, dataset: Any = None) -> None:
-        if cfg.guide not in GUIDES:
-            raise GStereoError(f"--guide must be one of {', '.join(GUIDES)} for training, got {cfg.guide!r}")
-        if cfg.density is not None and not 0.0 < cfg.density <= 1.0:
-            raise GStereoError(f"hint density must be in (0, 1], got {cfg.density}")
-        from ..vpp import VPPParams, check_guidance
+        from ..vpp import VPPParams
 
-        check_guidance(cfg.guidance)
-        if cfg.guidance == "vpp" and cfg.guide != "train":
-            raise GStereoError("--guidance vpp in training paints hints into the crops: it needs --guide train")
-        if cfg.guidance != "vpp" and cfg.vpp:
-            raise GStereoError(f"VPP options {sorted(cfg.vpp)} given with --guidance modulation")
         vpp = VPPParams.from_dict(cfg.vpp) if cfg.guidance == "vpp" else None
-        for key in ("epochs", "steps", "batch_size", "log_every"):
-            v = getattr(cfg, key)
-            if v is not None and v <= 0:
-                raise GStereoError(f"--{key.replace('_', '-')} must be > 0, got {v}")
         self.cfg = cfg
         self.recipe: Recipe = get_recipe(cfg.recipe)
         if cfg.threads:

@@ -126,10 +126,7 @@ class TestRunCli:
         from typer.testing import CliRunner
 
         from gstereo.cli import app
-        from gstereo.pipelines import list_pipelines
 
-        if "sgm" not in list_pipelines():
-            pytest.skip("sgm pipeline not available")
         write_drive(tmp_path / "raw", depths=(35.0, 35.0))  # a 10 px plane
         args = ["run", "kitti-raw", "--data-root", str(tmp_path / "raw"), "--model", "sgm", "--max-disp", "24",
                 "--results", str(tmp_path / "res")]

@@ -3,13 +3,13 @@ cluster options (one line, exit code 2, before anything is submitted)."""
 
 from __future__ import annotations
 
-import subprocess
 
 import pytest
 
 from gstereo.errors import GStereoError
 from gstereo.experiments.launch import graph
 from gstereo.experiments.launch.settings import ClusterSettings, settings
+from tests.conftest import gstereo
 
 
 def _job(id, hours, after=(), gpus=1, kind="train"):
@@ -74,13 +74,9 @@ class TestGraph:
         assert "critical path (unlimited GPUs)" in text and "with --shard i/8" in text
 
 
-def _gstereo(*args):
-    return subprocess.run(["gstereo", *args], capture_output=True, text=True)
-
-
 class TestCli:
     def test_dry_run_full_profile_without_slurm(self, tmp_path):
-        p = _gstereo("reproduce", "--profile", "full", "--launcher", "slurm", "--dry-run", "--results", str(tmp_path / "r"))
+        p = gstereo("reproduce", "--profile", "full", "--launcher", "slurm", "--dry-run", "--results", str(tmp_path / "r"))
         assert p.returncode == 0, p.stderr
         assert "25 training(s)" in p.stdout.splitlines()[0] and "critical path" in p.stdout
         assert "requeued up to" in p.stdout and "afterok" in p.stdout
@@ -94,7 +90,7 @@ class TestCli:
         (["--launcher", "slurm", "--shard", "0/2"], "--shard and --jobs are for --launcher local"),
     ])
     def test_bad_cluster_options_one_line(self, tmp_path, args, words):
-        p = _gstereo("reproduce", "--profile", "full", "--dry-run", "--results", str(tmp_path / "r"), *args)
+        p = gstereo("reproduce", "--profile", "full", "--dry-run", "--results", str(tmp_path / "r"), *args)
         lines = p.stderr.strip().splitlines()
         assert p.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: ") and words in lines[0], p.stderr
 
@@ -106,18 +102,18 @@ def test_slurm_block_checked_by_the_schema(tmp_path):
     for block, words in [("{partitoin: gpu}", "slurm: unknown field 'partitoin' in the slurm block (did you mean 'partition'?)"),
                          ("{max_hours: -1}", "slurm.max_hours: Input should be greater than 0, got -1")]:
         cfg.write_text(TINY + f"slurm: {block}\n")
-        p = _gstereo("reproduce", "--config", str(cfg), "--launcher", "slurm", "--dry-run")
+        p = gstereo("reproduce", "--config", str(cfg), "--launcher", "slurm", "--dry-run")
         assert p.returncode == 2 and p.stderr.strip().startswith(f"error: exp.yaml: {words}"), p.stderr
         assert len(p.stderr.strip().splitlines()) == 1
     cfg.write_text(TINY + "slurm: {partition: gpu, runs_per_task: 1}\n")
-    p = _gstereo("reproduce", "--config", str(cfg), "--launcher", "slurm", "--dry-run", "--results", str(tmp_path / "r"))
+    p = gstereo("reproduce", "--config", str(cfg), "--launcher", "slurm", "--dry-run", "--results", str(tmp_path / "r"))
     assert p.returncode == 0 and "array of 2 task(s), 2 run(s)" in p.stdout, p.stdout + p.stderr
 
 
 def test_status_without_jobs(tmp_path):
-    p = _gstereo("status", "--results", str(tmp_path))
+    p = gstereo("status", "--results", str(tmp_path))
     assert p.returncode == 0 and "no SLURM jobs recorded under" in p.stdout
     (tmp_path / "slurm").mkdir()
     (tmp_path / "slurm" / "jobs.json").write_text("{not json")
-    p = _gstereo("status", "--results", str(tmp_path))
+    p = gstereo("status", "--results", str(tmp_path))
     assert p.returncode == 2 and p.stderr.startswith("error: ") and "not a readable job ledger" in p.stderr

@@ -51,19 +51,19 @@ def fixed_records(m):
 
 
 @pytest.fixture
-def full(make_matrix):
+def full(make_matrix, no_data):
     m = make_matrix("full")
-    return m, fixed_records(m)
+    return m, fixed_records(m), lambda text: text.replace(str(no_data), "<data_root>")
 
 
 class TestGolden:
     def test_markdown(self, full):
-        m, recs = full
-        _check("tables_full.md", render(m, recs, "markdown"))
+        m, recs, here = full
+        _check("tables_full.md", here(render(m, recs, "markdown")))
 
     def test_latex(self, full):
-        m, recs = full
-        _check("tables_full.tex", render(m, recs, "latex"))
+        m, recs, here = full
+        _check("tables_full.tex", here(render(m, recs, "latex")))
 
     def test_generic(self):
         recs = [
@@ -80,7 +80,7 @@ class TestGolden:
 
 class TestFeature:
     def test_side_by_side_and_bold(self, full):
-        m, recs = full
+        m, recs, _ = full
         text = markdown_table(m.tables["kitti15"], recs, "main", "full")
         # iResNet row: paper 21.157, ours x0.8 = 16.926 (rounded), difference -4.231
         assert "| iResNet | ✓ |  |  |  | 21.157 | 16.926 | -4.231 |" in text
@@ -88,17 +88,17 @@ class TestFeature:
         assert "**4.577**" in text and "**2.738**" in text and text.count("**") == 2 * 2 * 2 * 5
 
     def test_latex_booktabs(self, full):
-        m, recs = full
+        m, recs, _ = full
         text = render(m, recs, "latex", ["lidar"])
         assert "\\toprule" in text and "\\midrule" in text and "\\bottomrule" in text and "\\hline" not in text
         assert "\\textbf{0.67}" in text and "$<$2\\% All" in text
 
     def test_missing(self, full):
-        m, recs = full
+        m, recs, _ = full
         assert "| iResNet-gd-tr | ✓ |  | ✓ | ✓ | 26.815 | — | — |" in markdown_table(m.tables["eth3d"], recs, "main")
 
     def test_kc_grid_marks_best(self, full):
-        m, recs = full
+        m, recs, _ = full
         text = kc_grid_text(m.tables["ablation"], recs, "main")
         lines = text.splitlines()
         assert sum("*" in ln for ln in lines if not ln.startswith(("avg", "iResNet", "PSMNet"))) == 2
@@ -111,7 +111,7 @@ class TestFeature:
         assert value("y", "bad2") is None and value("x", "noc.bad2") is None
 
     def test_table_frame(self, full):
-        m, recs = full
+        m, recs, _ = full
         df = table_frame(m.tables["kitti15"], recs, "main")
         assert df.shape[0] == len(m.tables["kitti15"].rows)
         first = df.iloc[0]
@@ -127,7 +127,7 @@ class TestException:
     def test_unknown_table_and_format(self, full):
         from gstereo.errors import GStereoError
 
-        m, recs = full
+        m, recs, _ = full
         with pytest.raises(GStereoError, match="unknown table 'kiti'; known: ablation, kitti15"):
             render(m, recs, "markdown", ["kiti"])
         with pytest.raises(GStereoError, match="format must be one of markdown, latex; got 'html'"):
@@ -137,7 +137,7 @@ class TestException:
 
 def test_caption_counts_the_pairs_the_records_evaluated(full):
     """A caption says how many pairs its records evaluated, whatever the labels say (a user's 200 frames)."""
-    m, recs = full
+    m, recs, _ = full
     tab = m.tables["kitti15"]
     ids = [r.runs["main"] for r in tab.rows if "main" in r.runs]
     for i, rid in enumerate(ids):
@@ -147,3 +147,15 @@ def test_caption_counts_the_pairs_the_records_evaluated(full):
         recs[rid] = dict(recs[rid], dataset={"pairs": 200})
     assert "; 200 pairs per run)" in markdown_table(tab, recs, "main", "full").splitlines()[0]
     assert "pairs per run" not in markdown_table(tab, {}, "main", "full").splitlines()[0]  # nothing measured
+
+
+def test_each_table_says_what_it_leaves_out_and_why(make_matrix, no_data):
+    """Without the real samples the report says, under each table, which evaluation sets it left out and the
+    path it looked for (the guidance table, all real, is not a wall of dashes without a reason)."""
+    m = make_matrix("cpu")
+    text = render(m, {}, "markdown", ["kitti15", "guidance", "sgm_kitti"])
+    notes = [line for line in text.splitlines() if line.startswith("Left out here")]
+    assert len(notes) == 3
+    assert f"real (KITTI 2015 training, real): {no_data / 'kitti2015'} not found" in notes[0]
+    assert "kitti2012" in notes[2] and "kitti2015" in notes[2]
+    assert "% Left out here" in render(m, {}, "latex", ["kitti15"])

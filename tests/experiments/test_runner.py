@@ -11,7 +11,8 @@ from gstereo.errors import GStereoError
 from gstereo.evaluate import RunConfig, run_id
 from gstereo.experiments.matrix import stable_hash
 from gstereo.experiments.report import render
-from gstereo.experiments.runner import execute, parse_shard, reproduce, shard_runs
+from gstereo.experiments.launch.local import reproduce
+from gstereo.experiments.runner import execute, parse_shard, shard_runs
 from gstereo.records import load_records, write_record
 
 
@@ -277,7 +278,7 @@ def test_two_worker_processes_equal_one(tmp_path, no_data):
 
 
 def test_default_jobs(tmp_path, make_matrix, monkeypatch):
-    from gstereo.experiments import parallel
+    from gstereo.experiments.launch import local as parallel
 
     monkeypatch.setattr(parallel.os, "cpu_count", lambda: 2)
     cpu, full = make_matrix("cpu", tmp_path / "c"), make_matrix("full", tmp_path / "f")

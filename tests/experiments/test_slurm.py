@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from gstereo.experiments.launch import slurm
+from tests.conftest import gstereo
 
 pytestmark = pytest.mark.slurm
 
@@ -60,12 +61,8 @@ def _config(tmp_path: Path, steps: int = 6, batch: int = 2, extra: str = "") -> 
     return p
 
 
-def _gstereo(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(["gstereo", *args], capture_output=True, text=True, timeout=timeout)
-
-
 def _submit(cfg: Path, results: Path, *more: str) -> subprocess.CompletedProcess:
-    return _gstereo("reproduce", "--config", str(cfg), "--results", str(results), "--launcher", "slurm", *more)
+    return gstereo("reproduce", "--config", str(cfg), "--results", str(results), "--launcher", "slurm", *more)
 
 
 def _ledger(results: Path) -> dict:
@@ -112,7 +109,7 @@ def test_graph_through_slurm_resubmits_and_equals_local(cluster, tmp_path):
     assert len(_ledger(res)["jobs"]) == 5
     subprocess.run(["scancel", ft], check=True)
     _idle(res)
-    st = _gstereo("status", "--results", str(res))
+    st = gstereo("status", "--results", str(res))
     assert st.returncode == 1, st.stdout + st.stderr
     lines = st.stdout.splitlines()
     assert any(ln.startswith("cancelled") and f" {ft} " in ln and "psmnet-ft" in ln for ln in lines), st.stdout
@@ -123,12 +120,12 @@ def test_graph_through_slurm_resubmits_and_equals_local(cluster, tmp_path):
     assert third.returncode == 0, third.stderr
     assert "slurm: submitted 2 job(s)" in third.stderr and "### Tiny" in third.stdout
     assert _job(res, "psmnet-ft") != ft
-    assert "5 done, 0 running, 0 pending, 0 failed, 0 cancelled" in _gstereo("status", "--results", str(res)).stdout
+    assert "5 done, 0 running, 0 pending, 0 failed, 0 cancelled" in gstereo("status", "--results", str(res)).stdout
     last = _submit(cfg, res)
     assert last.returncode == 0 and "slurm: submitted 0 job(s), 0 training(s)/run(s) already queued or running, 5 run(s) already done" in last.stderr
 
     local = tmp_path / "local"
-    p = _gstereo("reproduce", "--config", str(cfg), "--results", str(local), "--jobs", "1", "--threads", "1")
+    p = gstereo("reproduce", "--config", str(cfg), "--results", str(local), "--jobs", "1", "--threads", "1")
     assert p.returncode == 0, p.stderr
     import torch
 
@@ -148,7 +145,7 @@ def test_failed_training_cancels_its_dependants(cluster, tmp_path):
     cfg, res = _config(tmp_path, batch=8), tmp_path / "r"
     p = _submit(cfg, res, "--wait")
     assert p.returncode == 1, p.stderr
-    st = _gstereo("status", "--results", str(res))
+    st = gstereo("status", "--results", str(res))
     assert st.returncode == 1
     lines = st.stdout.splitlines()
     pre = next(ln for ln in lines if "training psmnet (" in ln)
@@ -183,7 +180,7 @@ def test_training_requeued_on_its_signal_resumes(cluster, tmp_path):
 
     ckpt = torch.load(Path(entry["done"]).with_name("checkpoint.pt"), weights_only=False)
     assert ckpt["finished"] and ckpt["step"] == 80 and ckpt["data"]["world_size"] == 2
-    assert _gstereo("status", "--results", str(res)).returncode == 0
+    assert gstereo("status", "--results", str(res)).returncode == 0
 
 
 def _show(job: str) -> str:

@@ -120,7 +120,7 @@ class TestIResNet:
     def test_exception(self):
         with pytest.raises(GStereoError, match="guide_mode must be one of nearest, average, got 'bilinear'"):
             create_model("iresnet", guide_mode="bilinear")
-        with pytest.raises(GStereoError, match="unknown iresnet-tiny option"):
+        with pytest.raises(GStereoError, match="unknown option .align_corners. for iresnet-tiny"):
             create_model("iresnet-tiny", align_corners=True)
         m = create_model("iresnet-tiny").eval()
         left, right = _pair(1, 32, 64)

@@ -202,7 +202,7 @@ def test_bf16_autocast_forward(tiny):
 def test_exceptions(tiny):
     with pytest.raises(GStereoError, match="multiple of 16"):
         create_model("psmnet-tiny", maxdisp=100)
-    with pytest.raises(GStereoError, match="unknown psmnet-tiny option"):
+    with pytest.raises(GStereoError, match="unknown option .channels. for psmnet-tiny"):
         create_model("psmnet-tiny", channels=3)
     with pytest.raises(GStereoError, match="guide_mode must be one of nearest, average, got 'bilinear'"):
         create_model("psmnet-tiny", guide_mode="bilinear")

@@ -79,7 +79,7 @@ class TestLoading:
         assert f"--model {saved}" in msg and needs in msg and "\n" not in msg
 
     def test_unknown_option(self):
-        with pytest.raises(GStereoError, match="unknown raft-stereo option"):
+        with pytest.raises(GStereoError, match="unknown option .iterations. for raft-stereo"):
             create_model("raft-stereo", iterations=3)
         with pytest.raises(GStereoError, match="iters"):
             create_model("raft-stereo", iters=0)

@@ -16,7 +16,7 @@ from gstereo.networks.checkpoints import save_checkpoint
 from gstereo.pipelines import create_pipeline, list_pipelines
 
 # What pipelines and training read from every cfg (the search range is "maxdisp" or "max_disp").
-CFG_KEYS = ("name", "mean", "std", "multiple", "pad", "loss_weights", "paper", "weights")
+CFG_KEYS = ("name", "mean", "std", "multiple", "pad", "loss_weights")
 TINY = list_models("*-tiny")
 
 
@@ -142,3 +142,30 @@ def test_cli_bad_setting_is_one_line_exit_2(opt, allowed, tmp_path, monkeypatch,
         cli.main()
     err = capsys.readouterr().err.strip().splitlines()
     assert e.value.code == 2 and err[-1].startswith("error: ") and allowed in err[-1]
+
+
+def test_a_registry_module_that_does_not_import_fails_loudly():
+    """A module named by a registry that is missing (renamed) is an error, never an emptier registry."""
+    import pytest
+
+    from gstereo.registry import import_modules
+
+    with pytest.raises(ModuleNotFoundError, match="no_such_pipeline"):
+        import_modules("gstereo.pipelines", ["sgm", "no_such_pipeline"])
+
+
+def test_only_architecture_keys_are_options():
+    """A network's --model-opt keys are its architecture; where it comes from (paper, code, official weight
+    files) is ``pretrained_cfg``, never an option (so never part of a run's id)."""
+    import pytest
+
+    from gstereo.errors import GStereoError
+    from gstereo.networks import create_model, list_models
+
+    for name in list_models():
+        m = create_model(name)
+        assert {"paper", "source"} <= set(m.pretrained_cfg), name
+        assert not {"paper", "source", "license", "weights", "sha256", "weights_sha256", "train"} & set(m.cfg), name
+    with pytest.raises(GStereoError, match="unknown option 'paper' for psmnet"):
+        create_model("psmnet", paper="x")
+    assert "pretrained_sceneflow.tar" in create_model("psmnet").pretrained_cfg["weights"]["sceneflow"]

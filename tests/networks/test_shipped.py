@@ -12,6 +12,7 @@ import torch
 
 from gstereo.errors import GStereoError
 from gstereo.networks import shipped
+from tests.conftest import gstereo
 
 
 def _config(tmp_path, steps: int = 3):
@@ -43,19 +44,15 @@ def _config(tmp_path, steps: int = 3):
     return p
 
 
-def _gstereo(*args, env=None, cwd=None):
-    return subprocess.run(["gstereo", *args], capture_output=True, text=True, env=env, cwd=cwd)
-
-
 @pytest.mark.slow
 def test_retrain_export_and_use(tmp_path, monkeypatch):
     cfg, weights = _config(tmp_path), tmp_path / "weights"
     r1, r2 = tmp_path / "r1", tmp_path / "r2"
     env = dict(__import__("os").environ, GSTEREO_SHIPPED_DIR=str(weights))
     # no weights shipped yet: the plan says the model is trained here, and why
-    p = _gstereo("reproduce", "--config", str(cfg), "--results", str(r2), "--dry-run", env=env)
+    p = gstereo("reproduce", "--config", str(cfg), "--results", str(r2), "--dry-run", env=env)
     assert p.returncode == 0 and "psmnet: trained here, not taken from shipped weights tiny-src: none are installed" in p.stdout
-    p = _gstereo("reproduce", "--config", str(cfg), "--results", str(r1), "--retrain", "--jobs", "1", env=env)
+    p = gstereo("reproduce", "--config", str(cfg), "--results", str(r1), "--retrain", "--jobs", "1", env=env)
     assert p.returncode == 0, p.stderr
     assert "the trainings of the 1 shipped networks took" in p.stderr
     p = subprocess.run([sys.executable, "-m", "gstereo.networks.shipped", "--config", str(cfg), "--results", str(r1),
@@ -67,17 +64,17 @@ def test_retrain_export_and_use(tmp_path, monkeypatch):
     sd = torch.load(weights / man["file"], weights_only=True)["state_dict"]
     assert all(v.dtype == torch.float16 for v in sd.values() if v.is_floating_point())
     # with the weights installed, the matrix takes them instead of training: one training (the fine-tune) left
-    p = _gstereo("reproduce", "--config", str(cfg), "--results", str(r2), "--dry-run", env=env)
+    p = gstereo("reproduce", "--config", str(cfg), "--results", str(r2), "--dry-run", env=env)
     assert p.returncode == 0 and "starts from 1 shipped pretrained network(s) (psmnet;" in p.stdout
     assert "trainings (dependencies first):\n  [1/1]" in p.stdout and "init " in p.stdout
-    p = _gstereo("reproduce", "--config", str(cfg), "--results", str(r2), "--jobs", "1", env=env)
+    p = gstereo("reproduce", "--config", str(cfg), "--results", str(r2), "--jobs", "1", env=env)
     assert p.returncode == 0, p.stderr
     recs = [json.loads(f.read_text()) for f in r2.glob("*.json")]
     base = next(r for r in recs if r["config"]["weights_id"] and r["config"]["weights_id"].startswith("shipped:"))
     assert base["config"]["weights_id"] == f"shipped:tiny-src@{man['sha256'][:12]}"
     assert base["pipeline"]["weights_sha256"] == man["sha256"]
     # another recipe: the shipped weights no longer stand for the training, which runs again
-    p = _gstereo("reproduce", "--config", str(_config(tmp_path, steps=4)), "--results", str(r2), "--dry-run", env=env)
+    p = gstereo("reproduce", "--config", str(_config(tmp_path, steps=4)), "--results", str(r2), "--dry-run", env=env)
     assert "psmnet: trained here, not taken from shipped weights tiny-src: they were made by another training" in p.stdout
 
 

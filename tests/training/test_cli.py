@@ -2,21 +2,20 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
 import pytest
 import torch
+import yaml
 from typer.testing import CliRunner
 
 from gstereo.cli import app
+from tests.conftest import gstereo, one_error
 
 
 def test_smoke_train_command_writes_a_checkpoint(tmp_path):
-    from gstereo.networks import list_models
-
-    if "psmnet-tiny" not in list_models():
-        pytest.skip("psmnet-tiny not registered")
     out = tmp_path / "run"
     args = ["train", "--model", "psmnet-tiny", "--dataset", "synthetic", "--data-opt", "n=2", "--data-opt", "height=32",
             "--data-opt", "width=64", "--data-opt", "max_disp=16", "--model-opt", "maxdisp=32", "--guide", "train",
@@ -28,9 +27,24 @@ def test_smoke_train_command_writes_a_checkpoint(tmp_path):
     assert st["guide"] == "train" and st["train_config"]["dataset_kwargs"]["n"] == 2 and st["amp"] is None
 
 
-def test_exception_bad_crop_fails_in_one_line(tmp_path):
-    res = CliRunner().invoke(app, ["train", "--crop", "256by512", "--out", str(tmp_path)])
-    assert res.exit_code == 2 and "--crop takes HxW" in res.output
+@pytest.mark.parametrize("option, value, says", [
+    ("crop", "256by512", "--crop takes HxW"), ("lr", "0", "--lr must be > 0"), ("steps", "-3", "--steps must be > 0"),
+    ("density", "1.5", "hint density must be in (0, 1]"),
+])
+def test_training_rules_are_the_same_from_the_cli_and_an_experiments_file(tmp_path, option, value, says):
+    """TrainConfig holds every rule of a training: `gstereo train --OPTION VALUE` and an experiments file whose
+    recipe (or training) says the same fail with the same one line, before anything runs."""
+    from gstereo.experiments.config import PACKAGED
+
+    extra = ["--guide", "train"] if option == "density" else []
+    one_error(gstereo("train", f"--{option}", value, *extra, "--out", tmp_path / "run"), says)
+    assert not (tmp_path / "run").exists()
+    over = tmp_path / "over.yaml"
+    recipe = {"recipe": "cpu-tiny-ft", "steps": 160, "batch_size": 3,
+              option: value if option == "crop" else yaml.safe_load(value)}
+    over.write_text(f"include: {PACKAGED}\nprofiles:\n  cpu:\n    recipes:\n      kitti: {json.dumps(recipe)}\n")
+    one_error(gstereo("reproduce", "--config", over, "--profile", "cpu", "--dry-run", "--results", tmp_path / "res"),
+              says, "recipe 'kitti'")
 
 
 def test_exception_bad_guide_exits_2_without_traceback(tmp_path):

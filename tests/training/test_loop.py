@@ -142,7 +142,7 @@ def test_exception_bad_options(tmp_path):
 
 
 def test_feature_time_cap_stops_and_saves(tmp_path):
-    t = _fit(_cfg(tmp_path, steps=100, max_minutes=0.0))
+    t = _fit(_cfg(tmp_path, steps=100, max_minutes=1e-9))
     st = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
     assert t.step == 1 and st["step"] == 1 and not st["finished"]
 
@@ -170,7 +170,7 @@ def test_feature_finished_checkpoint_without_training_state(tmp_path):
     assert again.step == 2 and _same(again.net.state_dict(), t.net.state_dict())
     with pytest.raises(GStereoError, match="cannot continue .* past step 2: it was kept without its optimizer state"):
         _fit(_cfg(tmp_path, steps=4, resume=True))
-    _fit(_cfg(tmp_path / "part", steps=2, max_minutes=0.0))  # stopped by its time cap: left as it is
+    _fit(_cfg(tmp_path / "part", steps=2, max_minutes=1e-9))  # stopped by its time cap: left as it is
     assert "optimizer" in torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=False)
 
 

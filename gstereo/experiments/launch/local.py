@@ -1,4 +1,5 @@
-"""Run a matrix on several worker processes (``gstereo reproduce --jobs N``).
+"""The local launcher: run the selected tables here (:func:`reproduce`), in one process or on several
+worker processes (``gstereo reproduce --jobs N``).
 
 Runs are grouped as shards group them (by the first training of their dependency chain, so every
 checkpoint is made by one worker), and the groups are handed out longest first (estimated from
@@ -20,11 +21,12 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
-from .. import interrupt
-from ..errors import GStereoError
-from .matrix import Matrix
-from .progress import JobProgress
-from .runner import RunFn, Summary, TrainFn, execute, work_groups
+from ... import interrupt
+from ...errors import GStereoError
+from ..matrix import Matrix
+from ..progress import JobProgress
+from ..runner import (RunFn, Summary, TrainFn, absent_report, execute, expected_time, record_done, shard_runs,
+                      shipped_report, train_done, train_length, work_groups)
 
 _QUEUE: Any = None  # the worker's end of the event queue (set by _init)
 _INTERRUPTED = False  # set in a worker by its first SIGINT: it then starts no new group
@@ -34,8 +36,6 @@ _ORPHANED = False  # set in a worker whose parent died: it exits once its group 
 def default_jobs(matrix: Matrix, run_ids: Sequence[str]) -> int:
     """Workers for a job: 2 for a CPU-only job with trainings still to do and other work beside them,
     on 2+ cores; else 1 (evaluation-only jobs are short, and one GPU is shared better by one process)."""
-    from .runner import train_done
-
     trains = [t for t in matrix.trains_for(run_ids) if not train_done(matrix.trains[t])]
     devices = {str(matrix.runs[r].config.get("device", "cpu")) for r in run_ids}
     devices |= {str(matrix.trains[t].config.get("device", "cpu")) for t in trains}
@@ -199,4 +199,64 @@ def execute_parallel(
         queue.put(None)
         pump.join(timeout=5.0)
     out.seconds = time.perf_counter() - t0
+    return out
+
+
+def reproduce(
+    matrix: Matrix,
+    tables: Sequence[str] = ("all",),
+    shard: Tuple[int, int] = (0, 1),
+    run_fn: Optional[RunFn] = None,
+    train_fn: Optional[TrainFn] = None,
+    log: Callable[[str], None] = lambda s: None,
+    progress: bool = False,
+    jobs: Optional[int] = 1,
+    threads: Optional[int] = None,
+) -> Summary:
+    """Run this shard's part of the selected tables (``all``: every table and figure).
+
+    What is left out because its data is absent is logged first; ``progress`` shows the whole job
+    (runs, trainings, the current step, elapsed, ETA) on stderr. ``jobs`` > 1 runs it on that many
+    worker processes of ``threads`` torch threads (:func:`execute_parallel`; ``None``: :func:`default_jobs`).
+    """
+    ids = matrix.select(list(tables))
+    mine = shard_runs(matrix, ids, shard)
+    lines, missing = absent_report(matrix, mine, tables)
+    todo = [r for r in mine if r not in missing]
+    trains = matrix.trains_for(todo)
+    log(f"profile {matrix.profile}: {len(ids)} runs in {', '.join(tables)}; shard {shard[0]}/{shard[1]} has "
+        f"{len(mine)} runs ({sum(record_done(matrix.results_dir, r) for r in mine)} done) and {len(trains)} "
+        f"trainings ({sum(train_done(matrix.trains[t]) for t in trains)} done)")
+    for line in lines + shipped_report(matrix) + expected_time(matrix, tables):
+        log(line)
+    pending = [matrix.trains[t] for t in trains if not train_done(matrix.trains[t])]
+    if pending:
+        log(f"trains {len(pending)} network(s) first (not done under {matrix.results_dir}): "
+            + ", ".join(f"{t.model} ({t.config['model']}, {train_length(t.config)})" for t in pending))
+    if jobs is None:
+        jobs = default_jobs(matrix, todo)
+    if jobs > 1:
+        log(f"{jobs} worker processes, {threads or max(1, (os.cpu_count() or 1) // jobs)} torch thread(s) each")
+    display = None
+    if progress:
+        runs_left = {r: matrix.runs[r].config["model"] for r in todo if not record_done(matrix.results_dir, r)}
+        trains_left = {}
+        for t in trains:
+            c = matrix.trains[t].config
+            if not train_done(matrix.trains[t]):
+                kind, n = train_length(c).split()
+                trains_left[t] = (c["model"], c["guide"], int(n) if kind == "steps" else None)
+        display = JobProgress(runs_left, trains_left, workers=jobs)
+
+    def go() -> Summary:
+        if jobs > 1:
+            return execute_parallel(matrix, todo, jobs, threads, run_fn, train_fn, log, display)
+        return execute(matrix, todo, run_fn, train_fn, log, display)
+
+    if display is None:
+        out = go()
+    else:
+        with display:
+            out = go()
+    out.absent = missing
     return out
