@@ -9,16 +9,19 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, List, Optional
+from typing import Annotated, Optional
 
 import typer
 
 from .errors import EXIT_FAILED
-from .options import (C, K, Account, BatchSize, Command, Config, Constraint, DataOpt, DataRoot, Dataset, Density,
-                      Device, DryRun, Format, GpusPerNode, LatexColumns, LatexFit, Guidance, Guide, Jobs, Json, Launcher, ModelOpt, Network,
-                      Partition, Profile, Qos, Results, Retrain, RunOptions, SaveDisp, SaveDispFormat, Seed, Shard,
-                      SlurmOpt, Split, Table, Threads, TrustWeights, VppOpt, Wait, key_values, numbers, path,
-                      takes_run, trusted)
+from .options import (Account, Amp, BatchSize, C, ClaimsOnly, Command, Config, Constraint, Crop, DataOpt, DataRoot,
+                      Dataset, Density, Device, Dpi, DryRun, Epochs, Figure, Format, GpusPerNode, Guidance, Guide,
+                      Index, Init, Jobs, Json, K, LatexColumns, LatexFit, Launcher, LogEvery, Lr, MaxMinutes,
+                      ModelOpt, Network, Partition, PlotFormat, Plots, Profile, Qos, Recipe, ReportFormat, ReportOut,
+                      ReportTable, Results, Resume, Retrain, RunOptions, SaveDisp, SaveDispFormat, SaveEvery, Seed,
+                      Shard, SlurmOpt, Split, Steps, SweepFigure, SweepKind, SweepValues, Table, Threads,
+                      TrainDataset, TrainGuide, TrainOut, TrustWeights, VppOpt, Wait, Workers, key_values, numbers,
+                      path, takes_run, trusted)
 
 app = typer.Typer(
     add_completion=False,
@@ -32,48 +35,15 @@ def _fail(msg: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
-def _usage_message(e: Exception) -> str:
-    """One line for a click-style usage error (typer's bundled click or click itself)."""
-    msg = " ".join(str(e.format_message()).split())
-    ctx = getattr(e, "ctx", None)
-    return f"{msg} (see `{ctx.command_path} --help`)" if ctx is not None else msg
-
-
-def _exit_code(e: Exception) -> int:
-    """The contract of :mod:`gstereo.errors` for an exception that left the app, or -1 (a bug)."""
-    from .errors import EXIT_INTERRUPTED, EXIT_USAGE, GStereoError
-
-    if isinstance(e, GStereoError):
-        typer.echo(f"error: {e}".splitlines()[0], err=True)
-        return EXIT_USAGE
-    if isinstance(e, (KeyboardInterrupt, typer.Abort)):
-        return EXIT_INTERRUPTED
-    if hasattr(e, "format_message") and hasattr(e, "exit_code"):  # usage errors; never import click
-        if type(e).__name__ == "NoArgsIsHelpError":
-            typer.echo(e.format_message(), err=True)
-        else:
-            typer.echo(f"error: {_usage_message(e)}", err=True)
-        return EXIT_USAGE
-    if isinstance(e, (OSError, ValueError)):
-        typer.echo(f"error: {e}".splitlines()[0], err=True)
-        return EXIT_USAGE
-    return -1
-
-
-def _warning(message, category, filename, lineno, file=None, line=None) -> None:
-    typer.echo(f"warning: {message}".splitlines()[0], err=True)
-
-
 def main() -> None:
     """Console entry point; exit codes as in :mod:`gstereo.errors` (0 done, 1 some runs failed,
     2 bad input or usage with one ``error: ...`` line, 130 interrupted)."""
     import warnings
 
-    from .errors import EXIT_INTERRUPTED
-
     from . import interrupt
+    from .errors import EXIT_INTERRUPTED, exit_code, show_warning
 
-    warnings.showwarning = _warning
+    warnings.showwarning = show_warning
     interrupt.install()  # SIGTERM (SLURM's time limit, scancel) is Ctrl-C: work is saved, exit 130
     try:
         rv = app(standalone_mode=False)
@@ -82,7 +52,7 @@ def main() -> None:
         code = e.exit_code
     except (Exception, KeyboardInterrupt) as e:
         interrupt.hold()
-        code = _exit_code(e)
+        code = exit_code(e)
         if code < 0:  # a bug: keep its traceback
             raise
     if interrupt.hold() and code == 0:  # Ctrl-C as the command ended: its work is saved all the same
@@ -90,28 +60,6 @@ def main() -> None:
     if code == EXIT_INTERRUPTED:  # typer turns Ctrl-C into Exit(130)
         typer.echo("interrupted: finished work is saved; run the same command again to resume", err=True)
     sys.exit(code)
-
-
-def _metrics_table(record: dict):
-    from rich.table import Table
-
-    cfg = record["config"]
-    keys = [f"bad{t:g}" for t in cfg["thresholds"]] + ["avg", "d1"]
-    share = f"{record['hint_density']['image'] * 100:.2f}% of image ({cfg['hints']})"
-    hints = (f"guide=none: no hints used (the NoG region leaves out the {share} a guided run would get)"
-             if cfg["guide"] == "none" else f"guide={cfg['guide']} k={cfg['k']:g} c={cfg['c']:g}, hints {share}")
-    split = record["dataset"].get("split") or ""
-    t = Table(
-        title=f"{cfg['model']} on {cfg['dataset']} {split} ({record['dataset']['pairs']} pairs), {hints}",
-        caption=f"record {record['id']} | {record['seconds_per_image']:.2f} s/pair | bad in %, avg in px",
-    )
-    t.add_column("region")
-    for k in keys:
-        t.add_column(k.replace("bad", ">"), justify="right")
-    for how, group in (("", record["regions"]), (" pooled", record["pooled"])):
-        for region, m in group.items():
-            t.add_row(region + how, *(f"{m[k]:.3f}" if m.get(k) is not None else "-" for k in keys))
-    return t
 
 
 @app.command(cls=Command)
@@ -137,7 +85,9 @@ def run(dataset: Dataset, opts: RunOptions, guide: Guide = "none", results: Resu
     else:
         from rich.console import Console
 
-        Console().print(_metrics_table(record))
+        from .render import metrics_table
+
+        Console().print(metrics_table(record))
 
 
 @app.command(cls=Command)
@@ -158,10 +108,8 @@ def predict(dataset: Dataset, opts: RunOptions, save_disp: SaveDisp = Path("subm
 
 @app.command(cls=Command)
 @takes_run
-def show(dataset: Dataset, opts: RunOptions, guide: Guide = "test",
-         out: Annotated[Path, typer.Option(help="figure to write (.png | .pdf | .svg)")] = Path("results/show.png"),
-         dpi: Annotated[int, typer.Option(min=20, max=600, help="PNG resolution (dots per inch of the 8-inch-wide figure)")] = 120,
-         index: Annotated[int, typer.Option(min=0, help="which pair of the split")] = 0) -> None:
+def show(dataset: Dataset, opts: RunOptions, guide: Guide = "test", out: Figure = Path("results/show.png"),
+         dpi: Dpi = 120, index: Index = 0) -> None:
     """Write a figure of one pair like the paper's: image, disparity with bad-N/avg, error (colour bars in px), hints."""
     from . import viz
     from .datasets import default_split
@@ -179,27 +127,13 @@ def show(dataset: Dataset, opts: RunOptions, guide: Guide = "test",
 
 @app.command(cls=Command)
 def train(
-    model: Network = "psmnet-tiny",
-    dataset: Annotated[str, typer.Option(help="training dataset: {datasets}")] = "synthetic",
-    data_root: DataRoot = None, split: Split = None, data_opt: DataOpt = [], model_opt: ModelOpt = [],
-    recipe: Annotated[str, typer.Option(help="recipe: {recipes}")] = "cpu-tiny",
-    guide: Annotated[str, typer.Option(help="none | train (hints sampled from GT on the fly)")] = "none",
-    guidance: Guidance = "modulation", vpp_opt: VppOpt = [], density: Density = None, k: K = 10.0, c: C = 1.0,
-    init: Annotated[Optional[Path], typer.Option(help="checkpoint to start from (fine-tuning)")] = None,
-    out: Annotated[Path, typer.Option(help="run folder: checkpoint.pt is written there")] = Path("runs/train"),
-    epochs: Annotated[Optional[int], typer.Option(help="override the recipe's length in epochs")] = None,
-    steps: Annotated[Optional[int], typer.Option(help="override the recipe's length in optimiser steps")] = None,
-    max_minutes: Annotated[Optional[float], typer.Option(help="stop (and save) after this many minutes")] = None,
-    batch_size: BatchSize = None,
-    lr: Annotated[Optional[float], typer.Option(help="override the recipe's base learning rate")] = None,
-    crop: Annotated[Optional[str], typer.Option(help="crop HxW, e.g. 256x512 (default: the recipe's)")] = None,
-    seed: Seed = 0, device: Device = "cpu",
-    amp: Annotated[Optional[bool], typer.Option("--amp/--no-amp", help="mixed precision (bf16 autocast; default: the recipe's)")] = None,
-    resume: Annotated[bool, typer.Option("--resume/--no-resume", help="continue <out>/checkpoint.pt if it exists (an interrupted run: the same command resumes it); --no-resume refuses an existing one")] = True,
-    workers: Annotated[int, typer.Option(min=0, help="DataLoader worker processes")] = 0,
-    save_every: Annotated[int, typer.Option(min=0, help="steps between checkpoints (0: only at the end)")] = 100,
-    threads: Threads = None,
-    log_every: Annotated[Optional[int], typer.Option(help="steps between scalar rows in <out>/train_log.csv (+ TensorBoard with the tensorboard extra) and plain lines off a terminal (default: ~20 per run)")] = None,
+    model: Network = "psmnet-tiny", dataset: TrainDataset = "synthetic", data_root: DataRoot = None,
+    split: Split = None, data_opt: DataOpt = [], model_opt: ModelOpt = [], recipe: Recipe = "cpu-tiny",
+    guide: TrainGuide = "none", guidance: Guidance = "modulation", vpp_opt: VppOpt = [], density: Density = None,
+    k: K = 10.0, c: C = 1.0, init: Init = None, out: TrainOut = Path("runs/train"), epochs: Epochs = None,
+    steps: Steps = None, max_minutes: MaxMinutes = None, batch_size: BatchSize = None, lr: Lr = None,
+    crop: Crop = None, seed: Seed = 0, device: Device = "cpu", amp: Amp = None, resume: Resume = True,
+    workers: Workers = 0, save_every: SaveEvery = 100, threads: Threads = None, log_every: LogEvery = None,
     trust_weights: TrustWeights = False,
 ) -> None:
     """Train a network, plain or guided (--guide train); multi-GPU / multi-node via torchrun."""
@@ -225,15 +159,13 @@ def train(
 @app.command(cls=Command)
 @takes_run
 def sweep(
-    kind: Annotated[str, typer.Argument(help="{sweeps}", show_default=False)], dataset: Dataset, opts: RunOptions,
-    values: Annotated[Optional[str], typer.Option(help="comma-separated values (default: the sweep's own)")] = None,
-    results: Annotated[Path, typer.Option(help="folder for run records (points already there are reused)")] = Path("results"),
-    out: Annotated[Optional[Path], typer.Option(help="curve figure, .png | .pdf | .svg (default results/sweeps/<kind>-<model>-<dataset>.png)")] = None,
+    kind: SweepKind, dataset: Dataset, opts: RunOptions, values: SweepValues = None, results: Results = Path("results"),
+    out: SweepFigure = None,
 ) -> None:
     """Robustness sweep: one guided run per value (density, noise, outliers, LiDAR beams), a curve figure, a table."""
     from rich.console import Console
-    from rich.table import Table
 
+    from .render import sweep_table
     from .sweeps import SWEEPS, plot_sweep, run_sweep, save_sweep
 
     if kind not in SWEEPS:
@@ -244,15 +176,7 @@ def sweep(
     how = "vpp" if cfg.guidance == "vpp" else "gd"
     png = plot_sweep(res, out or results / "sweeps" / f"{kind}-{cfg.model}{'-vpp' if how == 'vpp' else ''}-{dataset}.png")
     save_sweep(res, png.with_suffix(".json"))
-    m = res["metric"]
-    t = Table(title=f"{cfg.model}-{how} on {dataset}: {kind} sweep", caption=f"curve: {png} (+ .json) | bad in %, avg in px")
-    for col in (res["param"], "hints %", f"All {m}", "All avg", f"NoG {m}", "NoG avg", "record"):
-        t.add_column(col, justify="right")
-    fmt = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
-    for r in [dict(res["baseline"], value="no guide")] + res["rows"]:
-        t.add_row(str(r["value"]), f"{100 * r['hint_density']:.2f}", fmt(r[f"all_{m}"]), fmt(r["all_avg"]),
-                  fmt(r[f"nog_{m}"]), fmt(r["nog_avg"]), r["id"])
-    Console().print(t)
+    Console().print(sweep_table(res, f"{cfg.model}-{how} on {dataset}: {kind} sweep", png))
 
 
 # ----------------------------------------------------------------------------- experiments (paper tables)
@@ -326,19 +250,15 @@ def sweep_kc(
 
 @app.command(cls=Command)
 def report(
-    format: Annotated[str, typer.Option("--format", help="csv | json (one row per run and region) | markdown | latex (the paper's tables)")] = "markdown",
-    table: Annotated[List[str], typer.Option("--table", "-t", help="table or figure of experiments.yaml ({tables}); repeatable (default: all, plus every record)")] = [],
-    profile: Profile = None, config: Config = None, results: Results = Path("results"), data_root: DataRoot = None,
-    plots: Annotated[Optional[Path], typer.Option(help="folder for the figures (default results/report/<profile>)")] = None,
-    plot_format: Annotated[str, typer.Option("--plot-format", help="png | pdf | svg (vector formats for LaTeX)")] = "png",
-    out: Annotated[Optional[Path], typer.Option(help="write the report to this file instead of stdout (csv / json: the claims go to <name>.claims.<ext> beside it)")] = None,
-    claims: Annotated[bool, typer.Option("--claims", help="only the paper's claims: held / not held / not measured (csv / json: one row per claim and variant)")] = False,
-    latex_columns: LatexColumns = "full", latex_fit: LatexFit = "none",
+    format: ReportFormat = "markdown", table: ReportTable = [], profile: Profile = None, config: Config = None,
+    results: Results = Path("results"), data_root: DataRoot = None, plots: Plots = None, plot_format: PlotFormat = "png",
+    out: ReportOut = None, claims: ClaimsOnly = False, latex_columns: LatexColumns = "full", latex_fit: LatexFit = "none",
 ) -> None:
     """Collate the run records into the paper's tables (paper, ours, difference) and the paper's claims on
     them, or a CSV / JSON table; save the figures."""
+    from .experiments import load_matrix
     from .experiments.plots import save_plots
-    from .experiments.report import LatexLayout, check_format, claims_section, report as render_report
+    from .experiments.report import LatexLayout, check_format, documents
     from .records import atomic_write_text
     from .results import frame, read
     from .viz import FIGURE_FORMATS
@@ -346,27 +266,18 @@ def report(
     check_format(format)
     check_format(plot_format, FIGURE_FORMATS, "--plot-format")
     layout = LatexLayout(latex_columns, latex_fit)
-    from .experiments import load_matrix
-
     m = load_matrix(path(config), profile, results, path(data_root), False)
     recs, damaged = read(results)
     for bad, why in damaged:
         typer.echo(f"warning: damaged record {bad}: {why} (`gstereo reproduce` runs it again)", err=True)
     df = frame(recs, m)
-    section = claims_section(m, df, format, tables=table or None)
-    tabular = format in ("csv", "json")
-    text = section if claims else render_report(m, df, format, table or None, layout)
-    if not claims and not tabular and section:
-        text += "\n" + section
-    if out:
-        atomic_write_text(out, text)
-        typer.echo(f"wrote {out}", err=True)
-        if tabular and not claims and section:
-            side = out.with_name(f"{out.stem}.claims{out.suffix}")
-            atomic_write_text(side, section)
-            typer.echo(f"wrote {side}", err=True)
-    else:
+    text, beside = documents(m, df, format, table or None, layout, claims)
+    if not out:
         typer.echo(text, nl=not text.endswith("\n"))
+    for where, what in ((out, text), (out and out.with_name(f"{out.stem}.claims{out.suffix}"), beside)):
+        if where and what:  # csv / json: the claims beside the results table
+            atomic_write_text(where, what)
+            typer.echo(f"wrote {where}", err=True)
     if claims:
         return
     for p in save_plots(m, df, plots or results / "report" / m.profile, plot_format):
@@ -381,9 +292,9 @@ def status(
     pending, failed or cancelled, with its job id, its log and the first line of a failure's cause.
     Exit code 1 when something failed or was cancelled (`reproduce` again submits it anew)."""
     from rich.console import Console
-    from rich.table import Table
 
     from .experiments.launch import slurm
+    from .render import status_table
 
     if not slurm.load_ledger(results)["jobs"]:
         typer.echo(f"no SLURM jobs recorded under {results} (`gstereo reproduce --launcher slurm` submits them)")
@@ -392,12 +303,7 @@ def status(
     if why:
         _fail(f"status: {why}")
     rows = slurm.status(results)
-    tab = Table(box=None, show_edge=False, pad_edge=False)
-    for col in ("state", "job", "what", "log", "cause"):
-        tab.add_column(col, overflow="fold")
-    for r in rows:
-        tab.add_row(r.state, r.job, f"{r.kind} {r.name}", r.log, r.cause)
-    Console(width=None if sys.stdout.isatty() else 250, soft_wrap=not sys.stdout.isatty()).print(tab)
+    Console(width=None if sys.stdout.isatty() else 250, soft_wrap=not sys.stdout.isatty()).print(status_table(rows))
     counts = slurm.counts(rows)
     typer.echo(", ".join(f"{n} {w}" for w, n in counts.items()))
     if counts["failed"] or counts["cancelled"]:

@@ -3,8 +3,11 @@
 Exit codes (what scripts and SLURM can rely on): :data:`EXIT_OK` everything asked for was done;
 :data:`EXIT_FAILED` the command ran but some runs or trainings failed (its summary names them);
 :data:`EXIT_USAGE` bad input or usage (one ``error: ...`` line on stderr); :data:`EXIT_INTERRUPTED`
-interrupted (Ctrl-C / SIGINT), finished work is saved.
+interrupted (Ctrl-C / SIGINT), finished work is saved. :func:`exit_code` maps an exception that left a
+command to its code and its one line.
 """
+
+import sys
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -14,3 +17,37 @@ EXIT_INTERRUPTED = 130
 
 class GStereoError(Exception):
     """A user-facing error (bad input, missing file, unknown name). Message is one line."""
+
+
+def _echo(text: str) -> None:
+    print(text.splitlines()[0], file=sys.stderr)
+
+
+def _usage_message(e: BaseException) -> str:
+    """One line for a click-style usage error (typer's bundled click or click itself)."""
+    msg = " ".join(str(e.format_message()).split())
+    ctx = getattr(e, "ctx", None)
+    return f"{msg} (see `{ctx.command_path} --help`)" if ctx is not None else msg
+
+
+def exit_code(e: BaseException) -> int:
+    """The exit code of an exception that left a command, its one ``error: ...`` line printed on stderr;
+    -1 for a bug (the caller keeps its traceback)."""
+    if isinstance(e, GStereoError):
+        _echo(f"error: {e}")
+        return EXIT_USAGE
+    if isinstance(e, KeyboardInterrupt) or type(e).__name__ == "Abort":  # typer.Abort: Ctrl-C at a prompt
+        return EXIT_INTERRUPTED
+    if hasattr(e, "format_message") and hasattr(e, "exit_code"):  # usage errors; never import click
+        print(e.format_message() if type(e).__name__ == "NoArgsIsHelpError" else f"error: {_usage_message(e)}",
+              file=sys.stderr)
+        return EXIT_USAGE
+    if isinstance(e, (OSError, ValueError)):
+        _echo(f"error: {e}")
+        return EXIT_USAGE
+    return -1
+
+
+def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """``warnings.showwarning`` of the command line: one ``warning: ...`` line on stderr."""
+    _echo(f"warning: {message}")

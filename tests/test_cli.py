@@ -53,6 +53,7 @@ def test_run_json_record(tmp_path, capsys, monkeypatch):
     assert rec["config"]["guide"] == "test" and rec["hint_density"]["image"] > 0.03
     assert (tmp_path / f"{rec['id']}.json").is_file()
     assert {"all", "nog", "noc", "occ"} <= set(rec["regions"])
+    assert rec["config"]["split"] is None and rec["dataset"]["split"] == "train"  # the split read, said
 
 
 def test_density_zero_equals_baseline(tmp_path, capsys, monkeypatch):
@@ -122,10 +123,13 @@ def test_bad_option_values(tmp_path, capsys, monkeypatch):
 
 def test_show_writes_png(tmp_path, capsys, monkeypatch):
     out = tmp_path / "panel.png"
-    code, _, err = gst(capsys, monkeypatch, "show", "synthetic", "--max-disp", "32", "--out", out)
+    code, said, err = gst(capsys, monkeypatch, "show", "synthetic", "--max-disp", "32", "--out", out)
     assert code == 0, err
     img = cv2.imread(str(out))
     assert img is not None and img.shape[0] > 100
+    assert "sgm-gd synthetic/" in said and "split train" in said  # the same default split and model as `run`
+    code, said, err = gst(capsys, monkeypatch, "show", "synthetic", "--max-disp", "32", "--out", out, "--guidance", "vpp")
+    assert code == 0 and "sgm-vpp synthetic/" in said, err  # show displays VPP too
 
 
 def _help(*cmd: str) -> str:

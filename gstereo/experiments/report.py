@@ -401,6 +401,20 @@ def report(matrix: Matrix, records: pd.DataFrame, fmt: str = "markdown", tables:
     return text if tables else text + "\n" + generic_table(records, fmt)
 
 
+def documents(matrix: Matrix, records: pd.DataFrame, fmt: str = "markdown", tables: Optional[Sequence[str]] = None,
+              layout: LatexLayout = LatexLayout(), claims_only: bool = False) -> Tuple[str, str]:
+    """What ``gstereo report`` writes: (the report with the claims section after it, "") for Markdown /
+    LaTeX; (the results table, the claims table that goes beside it) for CSV / JSON; ``claims_only``:
+    (the claims, "")."""
+    section = claims_section(matrix, records, fmt, tables=tables)
+    if claims_only:
+        return section, ""
+    text = report(matrix, records, fmt, tables, layout)
+    if fmt in ("csv", "json"):
+        return text, section
+    return (text + "\n" + section if section else text), ""
+
+
 def kc_grid_text(table: Table, records: Records, variant: str) -> str:
     """Our k/c grid per network as plain text, the best cell marked ``*`` (``gstereo sweep-kc``)."""
     dec, groups = _grid_cells(table, records, variant)
