@@ -35,24 +35,12 @@ from .records import code_version, write_record
 
 # Defaults per dataset: paper's thresholds and hint protocol (PROTOCOLS.md).
 _KITTI_LIKE = {"kitti12", "kitti15", "kitti-raw", "kitti-velodyne", "sceneflow", "synthetic"}
-HINT_PROTOCOLS = ("gt", "image", "kitti", "lidar", "lidar-sim", "file")
-_DEFAULT_DENSITY = {"gt": 0.05, "image": 0.05, "kitti": 0.15, "lidar": None, "lidar-sim": None, "file": None}
+HINT_PROTOCOLS = H.PROTOCOLS
 
 
 def default_thresholds(dataset: str) -> Tuple[float, ...]:
     """KITTI tables: >2..>5 px; Middlebury / ETH3D tables: >0.5, >1, >2, >4 px."""
     return M.KITTI_THRESHOLDS if dataset in _KITTI_LIKE else M.MIDDLEBURY_THRESHOLDS
-
-
-def default_hint_protocol(dataset: str) -> str:
-    """The paper's sampling: KITTI 15% then GT-only; SceneFlow 5% of the image; else 5% of GT."""
-    if dataset in ("kitti12", "kitti15"):
-        return "kitti"
-    if dataset == "kitti-raw":
-        return "lidar"
-    if dataset in ("sceneflow", "synthetic"):
-        return "image"
-    return "gt"
 
 
 @dataclass
@@ -114,11 +102,11 @@ class RunConfig:
             raise GStereoError(f"VPP options {sorted(cfg.vpp)} given with --guidance modulation")
         if cfg.guide == "none":  # nothing guides: one baseline run whatever the guidance family
             cfg.guidance, cfg.vpp = "modulation", {}
-        cfg.hints = cfg.hints or default_hint_protocol(cfg.dataset)
+        cfg.hints = cfg.hints or H.paper_protocol(cfg.dataset)
         if cfg.hints not in HINT_PROTOCOLS:
             raise GStereoError(f"unknown hint protocol {cfg.hints!r}; known: {', '.join(HINT_PROTOCOLS)}")
         if cfg.density is None:
-            cfg.density = _DEFAULT_DENSITY[cfg.hints]
+            cfg.density = H.DEFAULT_DENSITY[cfg.hints]
         if cfg.density is not None and not (0.0 <= cfg.density <= 1.0):
             raise GStereoError(f"--density must be in [0, 1], got {cfg.density}")
         _check_numbers(cfg)

@@ -15,6 +15,25 @@ from .errors import GStereoError
 
 Hints = Tuple[np.ndarray, np.ndarray]  # (hints float32 HxW, mask bool HxW)
 
+# The paper's hint protocol (Sec. 4.1): 5% of the image (SceneFlow) or of the GT pixels (Middlebury,
+# ETH3D); KITTI 15% of the image, then the pixels without GT dropped (about 5% of its GT area).
+DENSITY = 0.05
+KITTI_DENSITY = 0.15
+PROTOCOLS = ("gt", "image", "kitti", "lidar", "lidar-sim", "file")
+DEFAULT_DENSITY = {"gt": DENSITY, "image": DENSITY, "kitti": KITTI_DENSITY, "lidar": None, "lidar-sim": None,
+                   "file": None}
+
+
+def paper_protocol(dataset: str) -> str:
+    """The paper's hint protocol of a dataset: KITTI 15% then GT-only; SceneFlow 5% of the image; else 5% of GT."""
+    if dataset in ("kitti12", "kitti15"):
+        return "kitti"
+    if dataset == "kitti-raw":
+        return "lidar"
+    if dataset in ("sceneflow", "synthetic"):
+        return "image"
+    return "gt"
+
 
 def pair_seed(seed: int, dataset: str, name: str) -> int:
     """Seed of one pair's hints: a stable hash of ``f"{seed}:{dataset}:{name}"`` (64-bit int).
@@ -41,7 +60,7 @@ def sample_from_gt(
         of: ``"gt"``: ``density`` of the GT pixels (Middlebury, ETH3D protocol);
             ``"image"``: each pixel of the whole image is drawn with probability ``density``,
             then pixels without GT are dropped (SceneFlow 5%; KITTI 15% -> about 5% of the
-            lower 220x1240 part, the paper's KITTI protocol, see :func:`kitti_protocol`).
+            lower 220x1240 part, the paper's KITTI protocol, :func:`paper_protocol`).
         seed: RNG seed (same seed, same hints).
 
     Returns:
@@ -63,11 +82,6 @@ def sample_from_gt(
         raise GStereoError(f"hint sampling must be of 'gt' or 'image', got {of!r}")
     hints = np.where(mask, disp, 0.0).astype(np.float32)
     return hints, mask
-
-
-def kitti_protocol(disp: np.ndarray, valid: np.ndarray, seed: int = 0, rate: float = 0.15) -> Hints:
-    """The paper's KITTI hints: draw 15% of all pixels, keep those with GT (about 5% of the GT area)."""
-    return sample_from_gt(disp, valid, rate, seed, of="image")
 
 
 def depth_to_disparity(depth: np.ndarray, focal: float, baseline: float) -> np.ndarray:

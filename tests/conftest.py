@@ -47,12 +47,12 @@ def gstereo(*args, cwd=None, env=None, timeout: float = 300) -> subprocess.Compl
 
 
 def one_error(p: subprocess.CompletedProcess, *words: str) -> str:
-    """Exit 2, exactly one ``error:`` line on stderr naming each of ``words`` (case-insensitive), no
-    traceback; returns the line."""
+    """Exit 2 and exactly one ``error: ...`` line on stderr, the last one (progress and warnings may come
+    before it), naming each of ``words`` (case-insensitive); no traceback. Returns the line."""
     assert "Traceback" not in p.stderr and "Traceback" not in p.stdout, p.stderr
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     assert p.returncode == 2, (p.returncode, p.stderr)
-    assert len(lines) == 1 and lines[0].startswith("error: "), p.stderr
+    assert [ln for ln in lines if ln.startswith("error:")] == lines[-1:] and lines[-1].startswith("error: "), p.stderr
     for w in words:
-        assert w.lower() in lines[0].lower(), (w, lines[0])
-    return lines[0]
+        assert w.lower() in lines[-1].lower(), (w, lines[-1])
+    return lines[-1]

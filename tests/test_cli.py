@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 
@@ -132,7 +133,9 @@ def test_show_writes_png(tmp_path, capsys, monkeypatch):
     assert code == 0 and "sgm-vpp synthetic/" in said, err  # show displays VPP too
 
 
+@functools.lru_cache(maxsize=None)
 def _help(*cmd: str) -> str:
+    """``gstereo CMD --help`` as a user reads it (the installed script; once per command)."""
     import os
     import subprocess
 
@@ -143,27 +146,31 @@ def _help(*cmd: str) -> str:
 def test_help_lists_come_from_the_registries():
     """--help names every table and figure of the packaged experiments.yaml, every recipe, network, dataset,
     pipeline, hint protocol and sweep, as they are registered (the installed script, as a user reads it)."""
+    import subprocess
+
     import yaml
 
-    from gstereo.datasets import list_datasets
     from gstereo.evaluate import HINT_PROTOCOLS
     from gstereo.experiments.config import PACKAGED
-    from gstereo.networks import list_models
-    from gstereo.pipelines import list_pipelines
     from gstereo.sweeps import SWEEPS
-    from gstereo.training.recipes import list_recipes
 
+    # the names as a fresh process registers them (tests register entries of their own in this one)
+    code = ("import json; from gstereo.datasets import list_datasets; from gstereo.networks import list_models; "
+            "from gstereo.pipelines import list_pipelines; from gstereo.training.recipes import list_recipes; "
+            "print(json.dumps([list_datasets(), list_models(), list_pipelines(), list_recipes()]))")
+    datasets, models, pipelines, recipes = json.loads(
+        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
     data = yaml.safe_load(PACKAGED.read_text())
     for cmd in ("reproduce", "report"):
         text = _help(cmd)
         for name in [*data["tables"], *data.get("figures", {})]:
             assert name in text, (cmd, name)
     text = _help("train")
-    for name in [*list_recipes(), *list_models()]:
+    for name in [*recipes, *models]:
         assert name in text, name
     for cmd in ("run", "predict", "show", "sweep"):
         text = _help(cmd)
-        for name in [*list_datasets(), *list_pipelines(), *HINT_PROTOCOLS]:
+        for name in [*datasets, *pipelines, *HINT_PROTOCOLS]:
             assert name in text, (cmd, name, text)
     assert all(k in _help("sweep") for k in SWEEPS)
 

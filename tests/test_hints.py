@@ -41,7 +41,7 @@ def test_pair_seed_is_a_stable_hash_of_seed_dataset_and_name():
 
 def test_kitti_protocol_15_percent_then_gt_only():
     disp, valid = _gt(h=300, w=400, frac=0.3)
-    _, m = H.kitti_protocol(disp, valid, seed=0)
+    _, m = H.sample_from_gt(disp, valid, H.KITTI_DENSITY, 0, of="image")  # the paper's KITTI protocol
     assert not (m & ~valid).any()
     assert H.density(m, valid) == pytest.approx(0.15, abs=0.01)  # 15% of the GT area
     assert H.density(m) == pytest.approx(0.15 * 0.3, abs=0.005)

@@ -250,7 +250,7 @@ def test_kitti2015_guided_bad3(shared_data):
         left = read_image(need(root, f"image_2/{frame}.png"))
         right = read_image(need(root, f"image_3/{frame}.png"))
         gt, valid = read_kitti_png(need(root, f"disp_occ_0/{frame}.png"))
-        hints, mask = H.kitti_protocol(gt, valid, seed=0)
+        hints, mask = H.sample_from_gt(gt, valid, H.KITTI_DENSITY, 0, of="image")
         bad0 += _bad(sgm(left, right, 128), gt, valid, 3.0)
         bad1 += _bad(sgm(left, right, 128, hints, mask, k=10, c=1), gt, valid, 3.0)
     assert bad1 <= 0.55 * bad0, (bad0 / 2, bad1 / 2)  # issue 8 target

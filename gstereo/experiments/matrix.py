@@ -19,13 +19,14 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from ..errors import GStereoError
+from ..evaluate import RunConfig, run_id
+from ..training.loop import CHECKPOINT, TrainConfig
 from ..networks import shipped
 from ..metrics import split_key
 from .claims import Claim, parse as parse_claims
 from .config import Config, Key, data_root
-from .schema import MODEL_KEYS, NETWORK_KEYS, ROW_KEYS, SPEC_KEYS, SPEC_RUN_KEYS, TRAIN_KEYS
+from .schema import SPEC_RUN_KEYS
 
-CHECKPOINT = "checkpoint.pt"  # = gstereo.training.loop.CHECKPOINT (tests check they agree)
 # network options that act only on hints (how they reach the volume, which channels, c's units):
 # a training without hints gives the same weights whatever they are, so its id leaves them out
 HINT_ONLY_OPTIONS = ("guide_mode", "guide_channels", "c_units")
@@ -235,17 +236,6 @@ def stable_hash(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
-def _fields(cls_path: str) -> Optional[set]:
-    import importlib
-
-    mod, name = cls_path.rsplit(".", 1)
-    try:
-        cls = getattr(importlib.import_module(mod), name)
-    except (ImportError, AttributeError):
-        return None
-    return {f.name for f in dataclasses.fields(cls)}
-
-
 def _subst(obj: Any, mapping: Dict[str, str]) -> Any:
     if isinstance(obj, str):
         for k, v in mapping.items():
@@ -270,8 +260,8 @@ class _Expander:
         self.pipeline_paths: Dict[str, Tuple[Key, ...]] = {}  # pipeline name -> first YAML entry
         d = cfg.data
         self.defaults = self._mapping(("defaults",), d.get("defaults") or {})
-        self.run_fields = _fields("gstereo.evaluate.RunConfig")
-        self.train_fields = _fields("gstereo.training.loop.TrainConfig")
+        self.run_fields = {f.name for f in dataclasses.fields(RunConfig)}
+        self.train_fields = {f.name for f in dataclasses.fields(TrainConfig)}
         if self.run_fields is not None:
             for k in self.defaults:
                 if k not in self.run_fields:
@@ -298,15 +288,6 @@ class _Expander:
         if key not in entry or entry[key] is None:
             raise self.cfg.error(path, f"missing field {key!r}")
         return entry[key]
-
-    def _check_keys(self, path, entry: Dict[str, Any], allowed: set, what: str) -> None:
-        import difflib
-
-        for k in entry:
-            if k not in allowed:
-                close = difflib.get_close_matches(str(k), sorted(allowed), n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise self.cfg.error(path, f"unknown field {k!r} in {what}{hint}; allowed: {', '.join(sorted(allowed))}")
 
     def _lookup(self, path, section: Dict[str, Any], name: Any, what: str) -> Any:
         import difflib
@@ -354,7 +335,6 @@ class _Expander:
 
     def _spec(self, path, s: Any) -> Dict[str, Any]:
         self._need(path, s, "dataset")
-        self._check_keys(path, s, SPEC_KEYS | SPEC_RUN_KEYS, "a dataset spec")
         if "kwargs" in s and not isinstance(s["kwargs"], dict):
             raise self.cfg.error(path + ("kwargs",), "must be a mapping of constructor arguments")
         self.spec_paths.setdefault(s["dataset"], path + ("dataset",))
@@ -389,10 +369,9 @@ class _Expander:
 
     def _resolve_model(self, path, alias: str, spec: Any) -> Tuple[str, Dict[str, Any], Optional[str], Optional[str]]:
         mp = self.model_src[alias]
-        self._check_keys(mp, self._mapping(mp, spec), MODEL_KEYS, "a model")
+        self._mapping(mp, spec)
         net = self._need(mp, spec, "net")
         nspec = self._lookup(mp + ("net",), self.networks, net, "network")
-        self._check_keys(("networks", net), self._mapping(("networks", net), nspec), NETWORK_KEYS, "a network")
         pipeline = self._need(("networks", net), nspec, "pipeline")
         self.pipeline_paths.setdefault(pipeline, ("networks", net, "pipeline"))
         # a model's own kwargs / eval_kwargs go over its network's (e.g. another guide_mode)
@@ -431,7 +410,7 @@ class _Expander:
         return name
 
     def _train(self, path, alias, net, pipeline, kwargs, t: Any, register: bool = True) -> Train:
-        self._check_keys(path, self._mapping(path, t), TRAIN_KEYS, "a training")
+        self._mapping(path, t)
         ds = self.train_spec(path + ("dataset",), self._need(path, t, "dataset"))
         rname = self._need(path, t, "recipe")
         recipe = copy.deepcopy(self._lookup(path + ("recipe",), self.recipes, rname, "recipe"))
@@ -439,8 +418,6 @@ class _Expander:
         recipe.update((recipe.pop("by_net", None) or {}).get(net, {}))
         recipe = _subst(recipe, {"net": net})
         guide = t.get("guide", "none")
-        if guide not in ("none", "train"):
-            raise self.cfg.error(path + ("guide",), f"training guide must be 'none' or 'train', got {guide!r}")
         init, needs = None, None
         if t.get("init") is not None:
             _, _, init, needs = self.model(path + ("init",), t["init"])
@@ -470,12 +447,11 @@ class _Expander:
         conf["out"] = str(self.results_dir / "checkpoints" / tid)
         conf["init"] = init
         conf["resume"] = True
-        from ..training.loop import TrainConfig
-
-        try:
-            TrainConfig(**conf)  # every rule of a training, the same as for `gstereo train`
-        except GStereoError as e:
-            raise self.cfg.error(path, f"{e} (recipe {rname!r})") from None
+        for where, fields in ((("recipes", rname), recipe), (path, conf)):  # the recipe's own values first
+            try:
+                TrainConfig(**fields)  # every rule of a training, the same as for `gstereo train`
+            except GStereoError as e:
+                raise self.cfg.error(where, f"{e} (recipe {rname!r})") from None
         job = Train(tid, alias, conf, needs)
         if register:
             self.trains.setdefault(tid, job)
@@ -503,8 +479,6 @@ class _Expander:
             for k in conf:
                 if k not in self.run_fields:
                     raise self.cfg.error(path, f"unknown run field {k!r} (not a RunConfig field)")
-        from ..evaluate import RunConfig, run_id
-
         try:
             rid = run_id(RunConfig(**conf))
         except GStereoError as e:
@@ -535,13 +509,12 @@ class _Expander:
                 raise self.cfg.error(bp, "missing field 'eval' (on the block or its table)")
             missing: Dict[str, str] = {}
             specs = self.eval_specs(bp + ("eval",) if "eval" in blk else p + ("eval",), ev, missing)
-            self._check_keys(bp, blk, {"name", "eval", "bold", "rows"}, "a block")
             block = Block(str(blk.get("name", "")), bool(blk.get("bold", True)),
                           {s["variant"]: s["label"] for s in specs}, missing)
             tab.blocks.append(block)
             for r, row in enumerate(self._need(bp, blk, "rows")):
                 rp = bp + ("rows", r)
-                self._check_keys(rp, self._mapping(rp, row), ROW_KEYS, "a row")
+                self._mapping(rp, row)
                 alias = self._need(rp, row, "model")
                 ref = list(row.get("ref") or [])
                 if ref and len(ref) != len(tab.columns):

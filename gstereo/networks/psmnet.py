@@ -106,7 +106,7 @@ class ConvBN(nn.Sequential):
 # float32 3D convolution of one image when N * C * size(2) * size(3) <= 20480 (ConvParams::use_mkldnn,
 # "for some case, native is faster"): the small hourglass levels and the volume's edge planes at
 # inference. Reversing the spatial axes (D, H, W) -> (W, H, D) computes the same convolution through
-# oneDNN: 4-6x faster there.
+# oneDNN, several times faster there (benchmarks/bench_psmnet.py measures the network's forward).
 _ONEDNN_MIN = 20480
 
 

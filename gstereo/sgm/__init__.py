@@ -16,10 +16,10 @@ pixels that agree with their nearest hint (up to 6 px away) pass the check
 (``benchmarks/bench_sgm_guided.py``). ``PRESETS["rsgm"]`` is what rSGM executes in the VPP
 reference (``benchmarks/bench_rsgm_reference.py``).
 
-The hot loops are numba ``@njit(cache=True)`` (first call compiles, about 10-20 s, then cached).
+The hot loops are numba ``@njit(cache=True)`` (the first call compiles, then they are cached).
 Each thread keeps the two volumes of its last call (cost and forward sum, about 240 MB at
-375x1242 with D=128) for the next call of the same size: fresh 100 MB arrays cost page faults
-worth 15% of the run. :func:`clear_workspace` frees them.
+375x1242 with D=128) for the next call of the same size: fresh arrays of that size would cost page
+faults on every call (``benchmarks/bench_sgm.py``). :func:`clear_workspace` frees them.
 """
 
 from __future__ import annotations

@@ -73,7 +73,7 @@ def _cast_impl(v, like):
 def _prefetch(typingctx, arr, i, j, k):
     """Ask the CPU to fetch the cache line of ``arr[i, j, k]`` (3-D array) ahead of use; no effect
     on results. The backward chain walks each row right to left, which the hardware prefetcher
-    of some CPUs (AMD Zen) does not follow: there this saves about 15% of the sweeps."""
+    of some CPUs (AMD Zen) does not follow (``benchmarks/bench_kernels.py`` times the sweeps)."""
 
     def codegen(context, builder, sig, args):
         aryty = sig.args[0]
@@ -134,7 +134,7 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     (``idx`` = arange(D) uint32), float32 ones through :func:`wta_pixel`. The arrays those take
     are allocated here, not views of one shared array: a call passing an array updates its
     refcount atomically, and two threads updating the same count serialise on its cache line
-    (with shared ones the fused WTA took 45% more CPU time on two threads). Elsewhere arrays are
+    (``benchmarks/bench_kernels.py`` on two threads shows it). Elsewhere arrays are
     indexed directly, with no helper calls or views in the pixel loop.
     """
     H, W, D = cost.shape

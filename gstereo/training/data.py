@@ -16,17 +16,13 @@ from torch.utils.data import Dataset, DistributedSampler
 
 from ..datasets.base import StereoDataset, StereoSample
 from ..errors import GStereoError
-from ..hints import pair_seed, sample_from_gt
-
-# The paper's hint densities (Sec. 4.1): SceneFlow 5% of the whole image; KITTI 15% of the
-# image, then pixels without GT are dropped (about 5% of the area where KITTI has GT).
-SCENEFLOW_DENSITY = 0.05
-KITTI_DENSITY = 0.15
+from ..hints import DENSITY, KITTI_DENSITY, pair_seed, sample_from_gt
 
 
 def default_density(dataset: str) -> float:
-    """Hint density of the paper's protocol for a dataset name (KITTI: 15% of the image)."""
-    return KITTI_DENSITY if dataset.lower().startswith("kitti") else SCENEFLOW_DENSITY
+    """Training hints are drawn from the image, then the pixels without GT dropped (:mod:`gstereo.hints`'s
+    KITTI rule) at the paper's density: 15% of the image for KITTI, else 5%."""
+    return KITTI_DENSITY if dataset.lower().startswith("kitti") else DENSITY
 
 
 def _pad_to(a: np.ndarray, h: int, w: int) -> np.ndarray:

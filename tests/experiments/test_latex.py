@@ -55,10 +55,10 @@ def test_the_whole_report_compiles(pdflatex, full, tmp_path):
     compile_overfull(tmp_path, LANDSCAPE, text)
 
 
-@pytest.mark.parametrize("columns", ["full", "compact", "ours"])
-def test_resized_tables_fit_a_column_of_a_two_column_paper(pdflatex, full, tmp_path, columns):
+def test_resized_tables_fit_a_column_of_a_two_column_paper(pdflatex, full, tmp_path):
     m, recs = full
-    assert compile_overfull(tmp_path, TWO_COLUMN, render(m, recs, "latex", None, LatexLayout(columns, "resize"))) == []
+    body = "\n".join(render(m, recs, "latex", None, LatexLayout(columns, "resize")) for columns in ("full", "compact", "ours"))
+    assert compile_overfull(tmp_path, TWO_COLUMN, body) == []
 
 
 def test_our_numbers_in_a_table_star_fit_a_two_column_page_unscaled(pdflatex, full, tmp_path):

@@ -132,12 +132,6 @@ class TestFeature:
                 assert by_model[ft]["recipe"] == f"{net}-kitti-ft" and "epochs" not in by_model[ft]
             assert by_model[net]["recipe"] == by_model[f"{net}-gd-tr"]["recipe"] == f"{net}-sceneflow"
 
-    def test_checkpoint_name_matches_trainer(self):
-        from gstereo.experiments.matrix import CHECKPOINT
-        from gstereo.training.loop import CHECKPOINT as TRAINER
-
-        assert CHECKPOINT == TRAINER
-
     def test_names_registered(self, make_matrix):
         cfg, name = with_profile(load_config(PACKAGED), "cpu")
         check_names(cfg, make_matrix("cpu"))

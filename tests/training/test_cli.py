@@ -34,6 +34,8 @@ def test_smoke_train_command_writes_a_checkpoint(tmp_path):
 def test_training_rules_are_the_same_from_the_cli_and_an_experiments_file(tmp_path, option, value, says):
     """TrainConfig holds every rule of a training: `gstereo train --OPTION VALUE` and an experiments file whose
     recipe (or training) says the same fail with the same one line, before anything runs."""
+    from gstereo.errors import GStereoError
+    from gstereo.experiments import load_matrix
     from gstereo.experiments.config import PACKAGED
 
     extra = ["--guide", "train"] if option == "density" else []
@@ -43,8 +45,10 @@ def test_training_rules_are_the_same_from_the_cli_and_an_experiments_file(tmp_pa
     recipe = {"recipe": "cpu-tiny-ft", "steps": 160, "batch_size": 3,
               option: value if option == "crop" else yaml.safe_load(value)}
     over.write_text(f"include: {PACKAGED}\nprofiles:\n  cpu:\n    recipes:\n      kitti: {json.dumps(recipe)}\n")
-    one_error(gstereo("reproduce", "--config", over, "--profile", "cpu", "--dry-run", "--results", tmp_path / "res"),
-              says, "recipe 'kitti'")
+    (tmp_path / "data").mkdir()
+    with pytest.raises(GStereoError) as e:  # what `gstereo reproduce --config over.yaml` reports, before any work
+        load_matrix(str(over), "cpu", tmp_path / "res", str(tmp_path / "data"), check=True)
+    assert says in str(e.value) and "recipe 'kitti'" in str(e.value) and "over.yaml" in str(e.value)
 
 
 def test_exception_bad_guide_exits_2_without_traceback(tmp_path):

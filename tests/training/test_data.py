@@ -8,7 +8,8 @@ import torch
 
 from gstereo.datasets.base import StereoDataset, StereoSample
 from gstereo.errors import GStereoError
-from gstereo.training.data import KITTI_DENSITY, ResumableSampler, TrainPairs, default_density
+from gstereo.hints import KITTI_DENSITY
+from gstereo.training.data import ResumableSampler, TrainPairs, default_density
 
 
 class Ramp(StereoDataset):
