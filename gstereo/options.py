@@ -4,7 +4,8 @@
 it a :class:`RunOptions`, whose :meth:`RunOptions.config` builds the :class:`~gstereo.evaluate.RunConfig`
 that checks them: ``run``, ``predict``, ``show`` and ``sweep`` take the same ones. Lists of names in the help
 (``{datasets}``, ``{pipelines}``, ``{networks}``, ``{recipes}``, ``{tables}``, ``{hints}``, ``{sweeps}``) are
-filled from the registries when help is shown, so ``--help`` stays instant and never goes stale.
+filled from the registries when a command's help is shown (``gstereo --help`` stays instant), so they never
+go stale.
 """
 
 from __future__ import annotations

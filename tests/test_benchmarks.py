@@ -59,3 +59,22 @@ def test_bench_psmnet_bad_input_is_one_line(args, message):
     r = _bench("--model", "psmnet-tiny", *args)
     assert r.returncode != 0 and "Traceback" not in r.stderr
     assert r.stderr.strip().splitlines() == [r.stderr.strip()] and r.stderr.startswith(message)
+
+
+def test_bench_sgm_pipeline_runs_what_the_cli_runs(shared_data):
+    """The end-to-end SGM benchmark times every stage of a guided `gstereo run` on a real KITTI frame and the
+    two OpenCV modes in the same rounds; a missing data root is one line."""
+    from tests.conftest import need
+
+    script = BENCH / "bench_sgm_pipeline.py"
+    r = subprocess.run([sys.executable, str(script), "--data-root", str(need(shared_data, "kitti2015")), "--repeat", "1",
+                        "--disp", "64"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    stages = next(line for line in r.stdout.splitlines() if line.startswith("gstereo stages:"))
+    for stage in ("read", "hints", "right_view", "census_cost", "aggregate_wta", "refine", "metrics", "record"):
+        assert f"{stage} " in stages
+    assert "ratio end to end / MODE_SGBM" in r.stdout and "right_view=own" in r.stdout
+    bad = subprocess.run([sys.executable, str(script), "--data-root", "/nonexistent"], capture_output=True, text=True,
+                         timeout=300)
+    assert bad.returncode != 0 and bad.stderr.strip().splitlines() == [bad.stderr.strip()]
+    assert bad.stderr.startswith("error: KITTI 2015 stereo not found")

@@ -1,0 +1,109 @@
+"""What `gstereo run kitti15 --model sgm --guide test` does per image, stage by stage, beside OpenCV StereoSGBM.
+
+    python benchmarks/bench_sgm_pipeline.py [--data-root ../shared/data/kitti2015] [--index 0] [--disp 128]
+                                            [--repeat 5] [--right-view own|shared]
+
+Per round, on one pair, in this process and in the CLI's order: read and decode the pair (the dataset
+class), draw the paper's KITTI hints (the run's config), guided SGM with the default parameters (its own
+stage times: the modulation plan, the right view's SGM, the left census + Hamming cost, the left
+aggregation + WTA, the LR check / fill / filters), the metrics of every region, and the record entry written
+to disk atomically. OpenCV MODE_SGBM (5 paths) and MODE_HH (8 paths) run on the same grey pair in the same
+rounds (blockSize 5, disp12MaxDiff 1, no uniqueness / speckle filter, as ``bench_sgm.py``). Best of
+``--repeat`` per side, numba warmed up first. Prints the stage table and the end-to-end ratios (issue 21's
+bar: end to end <= 1.0x MODE_SGBM on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from gstereo import metrics as M
+from gstereo.atomic import atomic_write_text
+from gstereo.errors import GStereoError
+from gstereo.evaluate import RunConfig, build_dataset, build_pipeline, make_hints
+from gstereo.sgm import sgm
+
+KITTI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "kitti2015"
+STAGES = ("read", "hints", "modulate", "right_view", "census_cost", "aggregate_wta", "refine", "metrics", "record")
+
+
+def _opencv(mode: int, disp: int, block: int = 5):
+    return cv2.StereoSGBM_create(minDisparity=0, numDisparities=disp, blockSize=block, P1=8 * block * block,
+                                 P2=32 * block * block, disp12MaxDiff=1, uniquenessRatio=0, speckleWindowSize=0,
+                                 mode=mode)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data-root", default=str(KITTI), help="KITTI 2015 (official layout)")
+    ap.add_argument("--index", type=int, default=0)
+    ap.add_argument("--disp", type=int, default=128)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--right-view", default=None, help="own (the default of `gstereo run`) | shared")
+    a = ap.parse_args(argv)
+    try:
+        kw = {"right_view": a.right_view} if a.right_view else {}
+        cfg = RunConfig(dataset="kitti15", data_root=a.data_root, model="sgm", guide="test", max_disp=a.disp,
+                        model_kwargs=kw).resolved()
+        ds = build_dataset(cfg)
+        if not 0 <= a.index < len(ds):
+            raise GStereoError(f"--index {a.index} out of range: {len(ds)} pairs")
+        pipe = build_pipeline(cfg)
+    except GStereoError as e:
+        sys.exit(f"error: {e}")
+    out_dir = Path(tempfile.mkdtemp(prefix="bench_sgm_pipeline_"))
+
+    def gstereo_run(tm):
+        t = time.perf_counter()
+        s = ds[a.index]
+        tm["read"] = time.perf_counter() - t
+        t = time.perf_counter()
+        g, m = make_hints(s, cfg)
+        tm["hints"] = time.perf_counter() - t
+        pred = sgm(s.left, s.right, a.disp, g, m, cfg.k, cfg.c, pipe.params, timings=tm)
+        t = time.perf_counter()
+        c = M.evaluate_image(pred, s.disp, s.valid, cfg.thresholds, s.noc, m)
+        entry = {"name": s.name, "regions": {r: M.counts_to_metrics(v, cfg.thresholds) for r, v in c.items()}}
+        tm["metrics"] = time.perf_counter() - t
+        t = time.perf_counter()
+        atomic_write_text(out_dir / "record.json", json.dumps(entry))
+        tm["record"] = time.perf_counter() - t
+        return s
+
+    s = gstereo_run({})  # numba compile / cache load
+    gl, gr = (cv2.cvtColor(im, cv2.COLOR_RGB2GRAY) for im in (s.left, s.right))
+    sides = {"gstereo (as `gstereo run`)": gstereo_run,
+             "cv2 MODE_SGBM (5 paths)": lambda tm, mt=_opencv(cv2.STEREO_SGBM_MODE_SGBM, a.disp): mt.compute(gl, gr),
+             "cv2 MODE_HH (8 paths)": lambda tm, mt=_opencv(cv2.STEREO_SGBM_MODE_HH, a.disp): mt.compute(gl, gr)}
+    for run in sides.values():
+        run({})
+    best, stages = {k: np.inf for k in sides}, {}
+    for _ in range(a.repeat):
+        for k, run in sides.items():
+            tm = {}
+            t = time.perf_counter()
+            run(tm)
+            dt = time.perf_counter() - t
+            if dt < best[k]:
+                best[k], stages[k] = dt, tm
+    g = best["gstereo (as `gstereo run`)"]
+    print(f"KITTI 2015 {s.name} {s.left.shape[0]}x{s.left.shape[1]}, D={a.disp}, right_view={pipe.params.right_view}, "
+          f"best of {a.repeat}, interleaved; {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
+    for k, v in best.items():
+        print(f"{k:<28} {v:.3f} s")
+    print("gstereo stages: " + ", ".join(f"{st} {stages['gstereo (as `gstereo run`)'].get(st, 0.0):.3f}" for st in STAGES))
+    print(f"ratio end to end / MODE_SGBM: {g / best['cv2 MODE_SGBM (5 paths)']:.2f} (bar: <= 1.00)")
+    print(f"ratio end to end / MODE_HH:   {g / best['cv2 MODE_HH (8 paths)']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
