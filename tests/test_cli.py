@@ -135,12 +135,23 @@ def test_show_writes_png(tmp_path, capsys, monkeypatch):
 
 @functools.lru_cache(maxsize=None)
 def _help(*cmd: str) -> str:
-    """``gstereo CMD --help`` as a user reads it (the installed script; once per command)."""
+    """``gstereo CMD --help`` as the app renders it, 400 columns wide (in this process: the registries are
+    imported once; ``test_the_installed_script_shows_the_same_help`` runs the script itself)."""
+    from typer.testing import CliRunner
+
+    res = CliRunner().invoke(cli.app, [*cmd, "--help"], env={"COLUMNS": "400", "TERM": "dumb"}, terminal_width=400)
+    assert res.exit_code == 0, res.output
+    return res.output
+
+
+def test_the_installed_script_shows_the_same_help():
     import os
     import subprocess
 
     env = dict(os.environ, COLUMNS="400", TERM="dumb")
-    return subprocess.run(["gstereo", *cmd, "--help"], capture_output=True, text=True, env=env, check=True).stdout
+    text = subprocess.run(["gstereo", "run", "--help"], capture_output=True, text=True, env=env, check=True).stdout
+    assert "kitti-velodyne" in text and "raft-stereo-realtime" in text and "lidar-sim" in text
+    assert "--json " in text and "<bool>" not in text
 
 
 def test_help_lists_come_from_the_registries():
