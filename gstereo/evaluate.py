@@ -35,7 +35,6 @@ from .records import code_version, write_record
 
 # Defaults per dataset: paper's thresholds and hint protocol (PROTOCOLS.md).
 _KITTI_LIKE = {"kitti12", "kitti15", "kitti-raw", "kitti-velodyne", "sceneflow", "synthetic"}
-HINT_PROTOCOLS = H.PROTOCOLS
 
 
 def default_thresholds(dataset: str) -> Tuple[float, ...]:
@@ -103,8 +102,8 @@ class RunConfig:
         if cfg.guide == "none":  # nothing guides: one baseline run whatever the guidance family
             cfg.guidance, cfg.vpp = "modulation", {}
         cfg.hints = cfg.hints or H.paper_protocol(cfg.dataset)
-        if cfg.hints not in HINT_PROTOCOLS:
-            raise GStereoError(f"unknown hint protocol {cfg.hints!r}; known: {', '.join(HINT_PROTOCOLS)}")
+        if cfg.hints not in H.PROTOCOLS:
+            raise GStereoError(f"unknown hint protocol {cfg.hints!r}; known: {', '.join(H.PROTOCOLS)}")
         if cfg.density is None:
             cfg.density = H.DEFAULT_DENSITY[cfg.hints]
         if cfg.density is not None and not (0.0 <= cfg.density <= 1.0):

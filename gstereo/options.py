@@ -45,9 +45,9 @@ def _names(kind: str) -> str:
         data = yaml.safe_load(PACKAGED.read_text())
         return ", ".join([*data["tables"], *data.get("figures", {})])
     elif kind == "hints":
-        from .evaluate import HINT_PROTOCOLS
+        from .hints import PROTOCOLS
 
-        return " | ".join(HINT_PROTOCOLS)
+        return " | ".join(PROTOCOLS)
     else:
         from .sweeps import SWEEPS
 

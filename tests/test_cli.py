@@ -161,7 +161,7 @@ def test_help_lists_come_from_the_registries():
 
     import yaml
 
-    from gstereo.evaluate import HINT_PROTOCOLS
+    from gstereo.hints import PROTOCOLS
     from gstereo.experiments.config import PACKAGED
     from gstereo.sweeps import SWEEPS
 
@@ -181,7 +181,7 @@ def test_help_lists_come_from_the_registries():
         assert name in text, name
     for cmd in ("run", "predict", "show", "sweep"):
         text = _help(cmd)
-        for name in [*datasets, *pipelines, *HINT_PROTOCOLS]:
+        for name in [*datasets, *pipelines, *PROTOCOLS]:
             assert name in text, (cmd, name, text)
     assert all(k in _help("sweep") for k in SWEEPS)
 

@@ -321,7 +321,7 @@ def claims_frame(matrix: "Matrix", records: Records, failed: Optional[Mapping[st
     ``tables`` keeps the claims on those tables (None or ``all``: every claim)."""
     records = records if isinstance(records, pd.DataFrame) else frame(records.values())
     ours = record_values(records, failed)
-    absent = {(a.owner[len("table "):], a.variant): a for a in matrix.absent if a.owner.startswith("table ")}
+    absent = {(a.name, a.variant): a for a in matrix.absent if a.owner.startswith("table ")}
     keep = None if not tables or "all" in tables else set(tables)
     rows = []
     for variant in variants(matrix):

@@ -57,6 +57,15 @@ class Absent:
     label: str
     path: str
 
+    @property
+    def name(self) -> str:
+        """The table or figure's name (``kitti15``)."""
+        return self.owner.split(" ", 1)[1]
+
+    @property
+    def why(self) -> str:
+        return f"{self.variant} ({self.label}): {self.path} not found"
+
 
 @dataclass(frozen=True)
 class Run:

@@ -345,7 +345,7 @@ def render(matrix: Matrix, records: Records, fmt: str = "markdown", tables: Opti
 
 def absent_note(gone: Sequence[Any], fmt: str = "markdown") -> str:
     """What a table leaves out here and why (its evaluation sets whose data is absent), under the table."""
-    text = "; ".join(f"{a.variant} ({a.label}): {a.path} not found" for a in gone)
+    text = "; ".join(a.why for a in gone)
     text = f"Left out here, data absent (`--data-root DIR` points at the datasets): {text}"
     return f"{text}\n" if fmt == "markdown" else f"% {text}\n"
 

@@ -253,7 +253,7 @@ def absent_report(matrix: Matrix, run_ids: Sequence[str],
     a path that does not exist (with the paths), e.g. ``skipped table kitti15, variant real (KITTI
     2015 training, real): ../shared/data/kitti2015 not found``.
     """
-    lines = [f"skipped {a.owner}, variant {a.variant} ({a.label}): {a.path} not found" for a in _absent(matrix, tables)]
+    lines = [f"skipped {a.owner}, variant {a.why}" for a in _absent(matrix, tables)]
     missing = {rid: m for rid in run_ids if (m := matrix.missing(rid))}
     owners = matrix.owners()
     by_owner: Dict[str, Tuple[int, Dict[str, None]]] = {}
@@ -269,7 +269,7 @@ def _absent(matrix: Matrix, tables: Sequence[str]) -> List[Any]:
     """The evaluation sets dropped by ``requires:`` in the selected tables / figures (``all``: every one)."""
     if not tables or "all" in tables:
         return list(matrix.absent)
-    return [a for a in matrix.absent if a.owner.split(" ", 1)[-1] in tables]
+    return [a for a in matrix.absent if a.name in tables]
 
 
 def expected_time(matrix: Matrix, tables: Sequence[str]) -> List[str]:
@@ -310,7 +310,7 @@ def plan(matrix: Matrix, tables: Sequence[str] = ("all",), shard: Tuple[int, int
     ok = lambda p: "ok" if Path(p).exists() else "ABSENT"  # noqa: E731
     lines = [f"profile {matrix.profile}: {len(ids)} runs and {len(trains)} trainings in {', '.join(tables)} "
              f"(shard {shard[0]}/{shard[1]}), results in {matrix.results_dir}"]
-    lines += [f"  skipped {a.owner}, variant {a.variant} ({a.label}): {a.path} not found" for a in _absent(matrix, tables)]
+    lines += [f"  skipped {a.owner}, variant {a.why}" for a in _absent(matrix, tables)]
     lines += [f"  {line}" for line in shipped_report(matrix)]
     lines.append("trainings (dependencies first):")
     for i, tid in enumerate(trains, 1):

@@ -9,7 +9,7 @@ import pytest
 from gstereo.errors import GStereoError
 from gstereo.experiments.launch import graph
 from gstereo.experiments.launch.settings import ClusterSettings, settings
-from tests.conftest import gstereo
+from tests.conftest import gstereo, one_error
 
 
 def _job(id, hours, after=(), gpus=1, kind="train"):
@@ -85,14 +85,13 @@ class TestCli:
     @pytest.mark.parametrize("args, words", [
         (["--launcher", "pbs"], "--launcher must be local or slurm, got 'pbs'"),
         (["--partition", "gpu"], "--partition need(s) --launcher slurm"),
+        (["--gpus-per-node", "0", "--wait"], "--gpus-per-node, --wait need(s) --launcher slurm"),
         (["--launcher", "slurm", "--slurm-opt", "time_factor=0.5"], "slurm option time_factor"),
         (["--launcher", "slurm", "--slurm-opt", "nokey"], "--slurm-opt takes KEY=VALUE"),
         (["--launcher", "slurm", "--shard", "0/2"], "--shard and --jobs are for --launcher local"),
     ])
     def test_bad_cluster_options_one_line(self, tmp_path, args, words):
-        p = gstereo("reproduce", "--profile", "full", "--dry-run", "--results", str(tmp_path / "r"), *args)
-        lines = p.stderr.strip().splitlines()
-        assert p.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: ") and words in lines[0], p.stderr
+        one_error(gstereo("reproduce", "--profile", "full", "--dry-run", "--results", str(tmp_path / "r"), *args), words)
 
 
 def test_slurm_block_checked_by_the_schema(tmp_path):

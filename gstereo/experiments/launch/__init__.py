@@ -47,8 +47,7 @@ def launch(matrix: Any, tables: Sequence[str], launcher: str = "local", shard: O
 
     if launcher not in LAUNCHERS:
         raise GStereoError(f"--launcher must be local or slurm, got {launcher!r}")
-    given = [k for k in SLURM_ONLY if cluster.get(k) not in (None, [], {}) and cluster.get(k) is not False] \
-        if launcher == "local" else []
+    given = [k for k in SLURM_ONLY if launcher == "local" and _given(cluster.get(k))]
     if given:
         raise GStereoError(f"{', '.join('--' + k.replace('_', '-') for k in given)} need(s) --launcher slurm")
     if launcher == "slurm" and (shard or jobs):
@@ -78,6 +77,11 @@ def launch(matrix: Any, tables: Sequence[str], launcher: str = "local", shard: O
         log(f"the trainings of the {len(matrix.shipped)} shipped networks took {secs / 60:.1f} min of work "
             f"(write them into the package: python -m gstereo.networks.shipped --results {matrix.results_dir})")
     return Launched(summary=summary, exit_code=EXIT_FAILED if summary.failed else 0)
+
+
+def _given(value: Any) -> bool:
+    """Whether a SLURM option was given (``--gpus-per-node 0`` is; an unset flag or ``--slurm-opt`` is not)."""
+    return not (value is None or value is False or value == {} or value == [])
 
 
 def _slurm(matrix: Any, tables: Sequence[str], dry_run: bool, log: Callable[[str], None], wait: bool = False,
