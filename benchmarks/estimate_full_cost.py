@@ -61,7 +61,7 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
 
-    from gstereo.experiments.matrix import load_matrix
+    from gstereo.experiments.expansion import load_matrix
     from gstereo.training.recipes import get_recipe
 
     m = load_matrix(profile="full")

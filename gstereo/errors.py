@@ -7,7 +7,9 @@ interrupted (Ctrl-C / SIGINT), finished work is saved. :func:`exit_code` maps an
 command to its code and its one line.
 """
 
+import difflib
 import sys
+from typing import Iterable
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -17,6 +19,12 @@ EXIT_INTERRUPTED = 130
 
 class GStereoError(Exception):
     """A user-facing error (bad input, missing file, unknown name). Message is one line."""
+
+
+def did_you_mean(name: object, known: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` for the entry of ``known`` closest to a misspelt ``name``, else ``""``."""
+    close = difflib.get_close_matches(str(name), list(known), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def _echo(text: str) -> None:

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import difflib
 import importlib
 import fnmatch
 import inspect
 import numbers
 from typing import Any, Callable, Dict, List, Mapping, Sequence
 
-from .errors import GStereoError
+from .errors import GStereoError, did_you_mean
 
 
 def import_modules(package: str, modules: Sequence[str]) -> None:
@@ -52,11 +51,8 @@ class Registry:
 
     def get(self, name: str) -> Callable[..., Any]:
         if name not in self._entries:
-            close = difflib.get_close_matches(name, self._entries, n=1)
-            hint = f" Did you mean {close[0]!r}?" if close else ""
-            raise GStereoError(
-                f"unknown {self.kind} {name!r}.{hint} Known: {', '.join(self.names())}"
-            )
+            raise GStereoError(f"unknown {self.kind} {name!r}{did_you_mean(name, self._entries)}; "
+                               f"known: {', '.join(self.names())}")
         return self._entries[name]
 
     def create(self, name: str, **kwargs: Any) -> Any:
@@ -121,9 +117,7 @@ def check_options(options: Mapping[str, Any], defaults: Mapping[str, Any], what:
         if key not in defaults:
             if open_ended:
                 continue
-            close = difflib.get_close_matches(key, list(defaults), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise GStereoError(f"unknown option {key!r} for {what}{hint}; known: {', '.join(sorted(defaults)) or 'none'}")
+            raise GStereoError(f"unknown option {key!r} for {what}{did_you_mean(key, defaults)}; known: {', '.join(sorted(defaults)) or 'none'}")
         if numbers_only and _kind(defaults[key]) not in ("an integer", "a number"):
             continue
         if value is not None and not _fits(value, defaults[key]):

@@ -109,11 +109,11 @@ def test_nan_or_negative_hints(tmp_path, capsys, monkeypatch, bad):
 
 def test_unknown_model_did_you_mean(tmp_path, capsys, monkeypatch):
     code, _, err = gst(capsys, monkeypatch, "run", "synthetic", "--model", "psmnett", "--results", tmp_path)
-    _one_line_error(code, err, "Did you mean 'psmnet'?")
+    _one_line_error(code, err, "(did you mean 'psmnet'?)")
 
 
 def test_unknown_dataset(tmp_path, capsys, monkeypatch):
-    _one_line_error(*gst(capsys, monkeypatch, "run", "kitti2015", "--results", tmp_path)[::2], "Did you mean 'kitti15'?")
+    _one_line_error(*gst(capsys, monkeypatch, "run", "kitti2015", "--results", tmp_path)[::2], "(did you mean 'kitti15'?)")
 
 
 def test_bad_option_values(tmp_path, capsys, monkeypatch):

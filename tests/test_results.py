@@ -56,7 +56,7 @@ class TestFrame:
 
     def test_cells_of_matrix(self, tmp_path, monkeypatch):
         from gstereo.experiments.config import PACKAGED, load_config, with_profile
-        from gstereo.experiments.matrix import expand
+        from gstereo.experiments.expansion import expand
 
         monkeypatch.delenv("GSTEREO_DATA_ROOT", raising=False)
         m = expand(*with_profile(load_config(PACKAGED), "full"), tmp_path / "results", str(tmp_path))

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 import numpy as np
 
-from ..errors import GStereoError
+from ..errors import GStereoError, did_you_mean
 
 
 @dataclass
@@ -113,8 +112,6 @@ def select_scenes(items: List[Dict[str, Any]], scenes: Optional[List[str] | str]
     wanted = [str(s).strip("/") for s in scenes]
     for s in wanted:
         if not any(n == s or n.startswith(s + "/") for n in names):
-            close = difflib.get_close_matches(s, names, n=1)
-            hint = f" Did you mean {close[0]!r}?" if close else ""
-            raise GStereoError(f"{label}: no pair named {s!r}.{hint} ({len(names)} pairs available)")
+            raise GStereoError(f"{label}: no pair named {s!r}{did_you_mean(s, names)} ({len(names)} pairs available)")
     return [it for it in items if any(it["name"] == s or it["name"].startswith(s + "/") for s in wanted)]
 

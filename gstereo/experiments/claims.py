@@ -19,7 +19,6 @@ or a cell has no record (with why, when the runner says).
 
 from __future__ import annotations
 
-import difflib
 import itertools
 import math
 import re
@@ -28,6 +27,7 @@ from typing import TYPE_CHECKING, Any, Callable, Dict, List, Mapping, Optional, 
 
 import pandas as pd
 
+from ..errors import did_you_mean
 from ..results import Records, frame, lookup
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -90,9 +90,7 @@ def _subst(obj: Any, values: Mapping[str, str]) -> Any:
 
 
 def _unknown(what: str, name: str, known: Sequence[str]) -> str:
-    close = difflib.get_close_matches(name, list(known), n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    return f"unknown {what} {name!r}{hint}; known: {', '.join(known)}"
+    return f"unknown {what} {name!r}{did_you_mean(name, known)}; known: {', '.join(known)}"
 
 
 def _grid_cell(table: "Table", label: str) -> Optional[Cell]:

@@ -10,7 +10,7 @@ from typing import List, Optional
 
 from ..errors import GStereoError
 from ..networks import shipped
-from .matrix import load_matrix
+from .expansion import load_matrix
 
 
 def main(argv: Optional[List[str]] = None) -> None:

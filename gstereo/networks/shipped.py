@@ -16,7 +16,6 @@ steps (a test re-runs those), and its sha256.
 
 from __future__ import annotations
 
-import difflib
 import functools
 import json
 import os
@@ -24,7 +23,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 from ..atomic import atomic_write_text
-from ..errors import GStereoError
+from ..errors import GStereoError, did_you_mean
 
 WEIGHTS_DIR = Path(__file__).with_name("weights")
 ENV = "GSTEREO_SHIPPED_DIR"  # another folder of shipped weights (with its manifest) instead of the package's
@@ -58,9 +57,7 @@ def entry(name: str) -> Dict[str, Any]:
     """The manifest entry of ``name``; GStereoError with "did you mean" when there is none."""
     known = manifest()
     if name not in known:
-        close = difflib.get_close_matches(name, list(known), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise GStereoError(f"no shipped weights {name!r}{hint}; shipped: {', '.join(known) or 'none'}")
+        raise GStereoError(f"no shipped weights {name!r}{did_you_mean(name, known)}; shipped: {', '.join(known) or 'none'}")
     return known[name]
 
 

@@ -59,7 +59,7 @@ class TestKITTISamples:
         assert ds.names() == ["000001_10"]
         assert create_dataset("kitti15", root=shared_data / "kitti2015", scenes="000001_10,000000_10").names() == [
             "000000_10", "000001_10"]  # a comma-separated string, kept in dataset order
-        with pytest.raises(GStereoError, match="Did you mean '000001_10'"):
+        with pytest.raises(GStereoError, match="did you mean '000001_10'"):
             create_dataset("kitti15", root=shared_data / "kitti2015", scenes=["000001_11"])
 
 
@@ -101,5 +101,5 @@ def test_registry_names_and_did_you_mean():
     names = set(list_datasets())
     assert {"kitti12", "kitti15", "middlebury", "eth3d", "sceneflow", "middlebury-v2", "middlebury-2006",
             "tartanair"} <= names
-    with pytest.raises(GStereoError, match="Did you mean 'kitti15'"):
+    with pytest.raises(GStereoError, match="did you mean 'kitti15'"):
         create_dataset("kitti-15", root=".")

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from gstereo.experiments.config import PACKAGED, load_config, with_profile
-from gstereo.experiments.matrix import expand
+from gstereo.experiments.expansion import expand
 
 
 @pytest.fixture

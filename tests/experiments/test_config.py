@@ -6,7 +6,7 @@ import pytest
 
 from gstereo.errors import GStereoError
 from gstereo.experiments.config import PACKAGED, find_config, load_config, with_profile
-from gstereo.experiments.matrix import check_names, expand
+from gstereo.experiments.expansion import check_names, expand
 
 
 def _expand(path, data_root, profile="cpu", check=False):
@@ -80,6 +80,24 @@ class TestException:
     def test_ref_length(self, tmp_path, no_data):
         p = _write(tmp_path, (MINI % "sgm").replace("{name: SGM, model: sgm}", "{name: SGM, model: sgm, ref: [1, 2, 3]}"))
         with pytest.raises(GStereoError, match=r"rows\[0\]\.ref: has 3 values for 2 columns"):
+            _expand(p, no_data)
+
+    def test_grid_table_needs_its_groups(self, tmp_path, no_data):
+        # a table is complete only once merged: the schema checks what the expansion needs there
+        p = _write(tmp_path, "tables:\n  mygrid: {kind: grid, eval: kitti15, rows: {param: c, values: [1]}, "
+                             "cols: {param: k, values: [10]}}\n")
+        with pytest.raises(GStereoError, match=r"^exp\.yaml: tables\.mygrid: missing field 'groups'$"):
+            _expand(p, no_data)
+
+    def test_grid_param_is_a_run_field(self, tmp_path, no_data):
+        p = _write(tmp_path, "tables:\n  ablation:\n    rows: {param: cc, values: [1]}\n")
+        with pytest.raises(GStereoError, match=r"^exp\.yaml: tables\.ablation\.rows\.param: unknown run field 'cc' "
+                                               r"\(did you mean 'c'\?\)"):
+            _expand(p, no_data)
+
+    def test_row_guide(self, tmp_path, no_data):
+        p = _write(tmp_path, MINI.replace("guide: test", "guide: train") % "sgm")
+        with pytest.raises(GStereoError, match=r"rows\[1\]\.guide: Input should be 'none' or 'test', got 'train'$"):
             _expand(p, no_data)
 
     def test_unknown_run_field(self, tmp_path, no_data):

@@ -41,7 +41,7 @@ def compile_overfull(tmp_path, preamble: str, body: str) -> list:
 @pytest.fixture(scope="module")
 def full(tmp_path_factory):
     from gstereo.experiments.config import PACKAGED, load_config, with_profile
-    from gstereo.experiments.matrix import expand
+    from gstereo.experiments.expansion import expand
 
     root = tmp_path_factory.mktemp("data")
     cfg, name = with_profile(load_config(PACKAGED), "full")

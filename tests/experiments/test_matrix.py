@@ -5,7 +5,7 @@ from __future__ import annotations
 import yaml
 
 from gstereo.experiments.config import PACKAGED, load_config, with_profile
-from gstereo.experiments.matrix import check_names, expand
+from gstereo.experiments.expansion import check_names, expand
 
 
 def _rows(t):

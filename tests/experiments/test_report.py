@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from gstereo.experiments.matrix import split_key
+from gstereo.metrics import split_key
 from gstereo.experiments.report import generic_table, kc_grid_text, lookup, markdown_table, render, table_frame
 
 GOLDEN = Path(__file__).with_name("golden")

@@ -156,7 +156,7 @@ def _tiny_sgm_config(tmp_path, *extra_rows: str):
 
 def test_real_tiny_end_to_end(tmp_path, no_data):
     """One table through the real run_split: SGM on two tiny synthetic pairs, resumed without rerunning."""
-    from gstereo.experiments.matrix import expand
+    from gstereo.experiments.expansion import expand
 
     cfg, name = _tiny_sgm_config(tmp_path)
     m = expand(cfg, name, tmp_path / "results", str(no_data))
@@ -263,7 +263,7 @@ class TestProgress:
 
 def test_two_worker_processes_equal_one(tmp_path, no_data):
     """--jobs 2: the same records as one process (SGM is deterministic), events reach the display."""
-    from gstereo.experiments.matrix import expand
+    from gstereo.experiments.expansion import expand
 
     cfg, name = _tiny_sgm_config(tmp_path, "{name: SGM-gd k1, model: sgm, guide: test, run: {k: 1}, ref: [5, 0.5]}")
     one, two = (expand(cfg, name, tmp_path / d, str(no_data)) for d in ("one", "two"))

@@ -29,7 +29,7 @@ def test_names_and_patterns():
 
 
 def test_unknown_name_suggests():
-    with pytest.raises(GStereoError, match="Did you mean 'psmnet-tiny'"):
+    with pytest.raises(GStereoError, match="did you mean 'psmnet-tiny'"):
         create_model("psmnet-tinny")
 
 

@@ -46,7 +46,7 @@ def test_feature_trainer_uses_the_recipe_adam_eps(tmp_path):
 
 
 def test_exception_bad_recipes():
-    with pytest.raises(GStereoError, match="Did you mean"):
+    with pytest.raises(GStereoError, match="did you mean"):
         get_recipe("psmnet-scenefow")
     with pytest.raises(GStereoError, match="unit"):
         Recipe("x", "", lr=1e-3, steps=1, unit="minute")
