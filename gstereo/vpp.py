@@ -43,6 +43,7 @@ import numpy as np
 from numba import njit
 
 from .errors import GStereoError
+from .hints import hints_to_right
 
 PATTERNS = ("random", "uniform", "histogram")
 GUIDANCE = ("modulation", "vpp")
@@ -117,22 +118,6 @@ def check_guidance(name: str) -> str:
 # ------------------------------------------------------------------------------ occlusion heuristic
 
 @njit(cache=True)
-def _warp_right(disp: np.ndarray) -> np.ndarray:
-    """(H, W) left hints -> (H, W) right-view map: (x, y, d) -> (x - round(d), y), larger d wins
-    (round half to even, as the reference's Python ``round``)."""
-    H, W = disp.shape
-    out = np.zeros((H, W), np.float64)
-    for y in range(H):
-        for x in range(W):
-            d = disp[y, x]
-            if d > 0:
-                xr = x - int(np.rint(d))
-                if 0 <= xr < W and out[y, xr] < d:
-                    out[y, xr] = d
-    return out
-
-
-@njit(cache=True)
 def _flag_background(warped, rx, ry, slope, gx, th):
     """(H, W) uint8, 1 at right-view hints that lie behind a nearby foreground hint."""
     H, W = warped.shape
@@ -171,8 +156,9 @@ def _unwarp(warped, flag):
 def occlusion_mask(hints: np.ndarray, mask: np.ndarray, params: VPPParams = VPPParams()) -> np.ndarray:
     """Hints that VPP treats as occluded in the right view (reference ``occlusion_heuristic``).
 
-    1. Warp the hints to the right view, (x, y, d) -> (x - round(d), y); a collision keeps the
-       larger disparity. 2. Around every warped hint c, a hint n in the rx x ry window (dx in
+    1. Warp the hints to the right view (:func:`gstereo.hints.hints_to_right`: (x, y, d) ->
+       (x - round(d), y), half to even as the reference's Python ``round``; a collision keeps the
+       larger disparity). 2. Around every warped hint c, a hint n in the rx x ry window (dx in
        [-4, 4], dy in [-4, 3] at the defaults) with d_n < d_c is occluded when
        ``(d_c - d_n) - l (g |dx| + (1 - g) |dy|) > th``. 3. Survivors are warped back.
 
@@ -185,7 +171,8 @@ def occlusion_mask(hints: np.ndarray, mask: np.ndarray, params: VPPParams = VPPP
         False elsewhere (pixels without a hint are never occluded here).
     """
     g = np.where(mask, hints, 0.0).astype(np.float64)
-    warped = _warp_right(g)
+    moved, seen = hints_to_right(g, g > 0, round_disparity=True)  # as the reference: d = 0 is no hint
+    warped = np.where(seen, moved, 0.0)
     rx, ry = params.occ_window
     flag = _flag_background(warped, rx, ry, float(params.occ_slope), float(params.occ_x_weight),
                             float(params.occ_threshold))

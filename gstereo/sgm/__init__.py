@@ -34,11 +34,11 @@ import cv2
 import numpy as np
 
 from ..errors import GStereoError
-from ..hints import check_hints
+from ..hints import check_hints, hints_to_right
 from .aggregate import _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, p2_maps
 from .census import BORDERS, census_transform
 from .cost import hamming_cost
-from .modulate import ROUNDINGS, Modulation, hints_to_right, modulate_cost, modulation_plan, right_view_plan
+from .modulate import ROUNDINGS, Modulation, modulate_cost, modulation_plan, right_view_plan
 from .refine import agrees_with_hints, fill_invalid, lr_check
 from .wta import FITS, winner_takes_all
 

@@ -6,8 +6,8 @@ float32: 1 - exp(-18) rounds to 1) as a :class:`Modulation` plan, and multiplies
 cost rows by them, so unhinted pixels are never touched (modulating the dense volume costs 50x
 more, every bin of the hinted rows through torch 3x more): in place (:func:`modulate_cost`), or
 as the census cost kernel writes each row (``hamming_cost(modulation=)``, no second pass over
-the hinted rows). :func:`hints_to_right` moves hints to the right view, to guide its SGM the
-same way.
+the hinted rows). :func:`right_view_plan` moves the plan to the right view
+(:func:`gstereo.hints.hints_to_right`), to guide its SGM the same way.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from numba import njit
 
 from .. import guidance
 from ..errors import GStereoError
-from ..hints import hint_pixels
+from ..hints import hint_pixels, right_view_index
 
 WINDOW = 7.0  # c: beyond 5.9 c the dissimilarity weight rounds to k in float32
 ROUNDINGS = ("nearest", "trunc")  # how float products become integer costs or penalties
@@ -81,10 +81,10 @@ def modulation_plan(hints: np.ndarray, hint_mask: np.ndarray, k: float = 10.0, c
 
 
 def right_view_plan(plan: Modulation) -> Modulation:
-    """``plan``'s hints seen from the right view (:func:`hints_to_right`), on the mirrored right
+    """``plan``'s hints seen from the right view (:func:`gstereo.hints.hints_to_right`), on the mirrored right
     image's grid, where the right-view SGM runs as left SGM on the mirrored, swapped pair. The
     weights are the left hints' own (they depend on g only)."""
-    index = _to_right(plan.ys, plan.xs, plan.g, plan.index.shape[1], np.full_like(plan.index, -1), True)
+    index = right_view_index(plan.ys, plan.xs, plan.g, plan.index.shape[1], np.full_like(plan.index, -1), True)
     ys, xs = hint_pixels(index >= 0)
     return plan._replace(index=index, ys=ys, xs=xs)
 
@@ -147,36 +147,3 @@ def _scaled(c, w, imax, mode):
     if mode == 0:
         return v
     return min(np.rint(v) if mode == 1 else np.trunc(v), imax)
-
-
-def hints_to_right(hints: np.ndarray, hint_mask: np.ndarray):
-    """The same hints seen from the right view: left pixel (y, x) with disparity g becomes right
-    pixel (y, round(x - g)) with disparity g, so the right-view SGM is guided consistently.
-
-    Where several hints land on one right pixel the largest disparity (the nearer surface, which
-    occludes the others) wins; hints that land left of the image are dropped.
-
-    Args: hints (H, W) float32 px; hint_mask (H, W) bool.
-    Returns: (hints_right, mask_right), (H, W) float32 px and bool, on the right image's grid.
-    """
-    if hints.shape != hint_mask.shape or hints.ndim != 2:
-        raise GStereoError(f"hints {hints.shape} and mask {hint_mask.shape} must be equal (H, W) maps")
-    ys, xs = hint_pixels(hint_mask)
-    g = hints[ys, xs].astype(np.float32)
-    index = _to_right(ys, xs, g, hints.shape[1], np.full(hints.shape, -1, np.int32), False)
-    seen = index >= 0
-    return np.where(seen, g[index] if g.size else np.float32(0), np.float32(0)), seen
-
-
-@njit(cache=True)
-def _to_right(ys, xs, g, W, out, mirror):
-    """out[y, xr] = i of the hint (ys[i], xs[i]) with disparity g[i] that lands on right pixel
-    xr = round(x - g) (column W - 1 - xr when ``mirror``), the largest disparity where several do."""
-    for i in range(ys.shape[0]):
-        xr = int(np.rint(np.float64(xs[i]) - np.float64(g[i])))
-        if 0 <= xr < W:
-            col = W - 1 - xr if mirror else xr
-            j = out[ys[i], col]
-            if j < 0 or g[i] > g[j]:  # the largest disparity wins; ties: the first in raster order
-                out[ys[i], col] = i
-    return out
