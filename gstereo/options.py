@@ -137,7 +137,7 @@ VppOpt = Annotated[List[str], typer.Option("--vpp-opt", help="VPP option KEY=VAL
 DataRoot = Annotated[Optional[Path], typer.Option(help="folder holding the dataset's official layout (default: the dataset's, or the profile's data_root)")]
 Split = Annotated[Optional[str], typer.Option(help="dataset split / subset (dataset-specific; default: the dataset's training split, with GT; `predict`: its test split)")]
 Scenes = Annotated[Optional[str], typer.Option(help="comma-separated pair names to keep")]
-Limit = Annotated[Optional[int], typer.Option(min=1, help="only the first N pairs")]
+Limit = Annotated[Optional[int], typer.Option(help="only the first N pairs (N >= 1)")]
 Weights = Annotated[Optional[Path], typer.Option(help="network checkpoint (official or gstereo format; shipped:NAME for the package's)")]
 K = Annotated[float, typer.Option(help="modulation peak gain")]
 C = Annotated[float, typer.Option(help="modulation width, full-resolution px")]
