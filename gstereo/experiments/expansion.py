@@ -67,8 +67,8 @@ def _header(key: str) -> str:
 
 
 class _Expander:
-    def __init__(self, cfg: Config, profile: str, results_dir: Path, root: str, retrain: bool = False):
-        self.cfg, self.profile, self.results_dir, self.root, self.retrain = cfg, profile, Path(results_dir), root, retrain
+    def __init__(self, cfg: Config, results_dir: Path, root: str, retrain: bool = False):
+        self.cfg, self.results_dir, self.root, self.retrain = cfg, Path(results_dir), root, retrain
         self.file = f = validate(cfg.data, cfg.where, complete=True)
         self.defaults: Dict[str, Any] = _given(f.defaults)
         self.shipped: Dict[str, str] = dict(f.shipped)
@@ -82,7 +82,8 @@ class _Expander:
         for name, spec in f.models.items():
             for net in f.learned_nets if "{net}" in name else [None]:
                 alias = name if net is None else name.replace("{net}", net)
-                self.models[alias] = spec if net is None else type(spec).model_validate(_subst(_given(spec), {"net": net}))
+                self.models[alias] = spec if net is None else type(spec).model_validate(
+                    _subst(_given(spec), {"net": net}))
                 self.model_src[alias] = ("models", name)
         self.runs: Dict[str, Run] = {}
         self.trains: Dict[str, Train] = {}
@@ -315,7 +316,7 @@ def expand(
 ) -> Matrix:
     """Every table and figure of ``cfg`` (already merged with its profile) as runs and trainings;
     ``retrain``: train the models that ``shipped:`` would take from the package's weights."""
-    ex = _Expander(cfg, profile, results_dir, data_root(cfg, data_root_override), retrain)
+    ex = _Expander(cfg, results_dir, data_root(cfg, data_root_override), retrain)
     tables = {n: ex.table(n, t) for n, t in ex.file.tables.items()}
     figures = {n: ex.figure(n, f) for n, f in ex.file.figures.items()}
     return Matrix(profile, cfg.path, Path(results_dir), tables, figures, ex.runs, ex.trains,
@@ -335,7 +336,8 @@ def check_names(cfg: Config, matrix: Matrix) -> None:
     for kind, names in used.items():
         for name, path in names.items():
             if name not in known[kind]:
-                raise cfg.error(path, f"unknown {kind} {name!r}{did_you_mean(name, known[kind])}; registered: {', '.join(known[kind])}")
+                raise cfg.error(path, f"unknown {kind} {name!r}{did_you_mean(name, known[kind])}; "
+                                      f"registered: {', '.join(known[kind])}")
 
 
 def load_matrix(

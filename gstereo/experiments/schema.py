@@ -1,9 +1,10 @@
 """The schema of experiments.yaml: pydantic models (``extra="forbid"``) for every section, profiles
 included, and the JSON Schema that editors use to complete and check the file.
 
-:func:`validate` checks a file as written (a profile may give part of an entry) and :func:`parse` a
-merged one (profile applied) into typed models whose required fields are there, which
-:mod:`.expansion` expands without checking them again. Both raise one
+:func:`validate` checks a file as written (a profile may give part of an entry) and, with
+``complete=True``, parses a merged one (profile applied) into typed models whose required fields are
+there and whose defaults are filled, which :mod:`.expansion` expands without checking them again. It
+raises one
 :class:`~gstereo.errors.GStereoError` naming the file, the YAML path and what is allowed (with a
 "did you mean" for a misspelt key). Run fields follow :class:`gstereo.evaluate.RunConfig` and recipe
 fields :class:`gstereo.training.loop.TrainConfig`, so the schema cannot drift from what runs accept.
@@ -117,7 +118,8 @@ def build(complete: bool = False) -> Type[BaseModel]:
 
     def run_field(key: str) -> str:  # a grid axis or figure parameter
         if key not in run_fields:
-            raise ValueError(f"unknown run field {key!r}{did_you_mean(key, run_fields)}; run fields (RunConfig): {', '.join(run_fields)}")
+            raise ValueError(f"unknown run field {key!r}{did_you_mean(key, run_fields)}; "
+                             f"run fields (RunConfig): {', '.join(run_fields)}")
         return key
 
     RunField = Annotated[str, AfterValidator(run_field)]
