@@ -112,6 +112,10 @@ class TestAggregate:
         fl, fr = aggregate_wta(cost, 4, p2, paths, True)
         np.testing.assert_array_equal(fl, left)
         np.testing.assert_array_equal(fr, right)
+        for dtype in (np.uint16, np.float32):  # without the right view: the same left map, no right one
+            only, none = aggregate_wta(cost.astype(dtype), 4, p2.astype(dtype), paths, True, right=False)
+            assert none is None
+            np.testing.assert_array_equal(only, aggregate_wta(cost.astype(dtype), 4, p2.astype(dtype), paths, True)[0])
 
     def test_numba_equals_numpy_float32(self):
         rng = np.random.default_rng(3)

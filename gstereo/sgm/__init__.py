@@ -214,9 +214,10 @@ def _volume(cost: np.ndarray, params: SGMParams, cost_max: Optional[float]) -> T
 
 
 def _disparities(
-    cost: np.ndarray, params: SGMParams, gray: Optional[np.ndarray], cost_max: Optional[float],
-) -> Tuple[np.ndarray, np.ndarray]:
-    """Aggregation + WTA of one volume: (left, right) (H, W) float32 px (see :func:`winner_takes_all`)."""
+    cost: np.ndarray, params: SGMParams, gray: Optional[np.ndarray], cost_max: Optional[float], right: bool = True,
+) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """Aggregation + WTA of one volume: (left, right) (H, W) float32 px (see :func:`winner_takes_all`);
+    ``right=False``: the caller needs no right-view map from this volume (the fused WTA skips it)."""
     vol, vmax = _volume(cost, params, cost_max)
     vol = np.ascontiguousarray(vol)
     floor = params.P1 if params.p2_min is None else params.p2_min
@@ -226,7 +227,7 @@ def _disparities(
     if params.subpixel_fit == "parabola" and params.uniqueness >= 1 and not (params.wta_visible or params.wta_drop_zero):
         # The WTA fused into the path sweeps (the two path chains run on two threads; one volume
         # less to write and read back); the general WTA below serves the other sub-pixel fits.
-        return aggregate_wta(vol, params.P1, p2, params.paths, params.subpixel, vmax, A)
+        return aggregate_wta(vol, params.P1, p2, params.paths, params.subpixel, vmax, A, right)
     A, B = aggregate_halves(vol, params.P1, p2, params.paths, vmax, (A, _buffer("sum_b", vol.shape, vol.dtype)))
     return winner_takes_all(A, params.subpixel, B, params.subpixel_fit, params.uniqueness, params.wta_visible,
                             params.wta_drop_zero)
@@ -264,7 +265,7 @@ def sgm_from_cost(
     if right is not None and right.shape != cost.shape[:2]:
         raise GStereoError(f"right-view disparity {right.shape} does not match the cost {cost.shape}")
     t = time.perf_counter()
-    left, shared = _disparities(cost, params, gray, cost_max)
+    left, shared = _disparities(cost, params, gray, cost_max, right=right is None)
     t2 = time.perf_counter()
     check = shared if right is None else right
     first = params.refine_order == "median_first" and params.median > 1
@@ -363,7 +364,7 @@ def _right_view(left, right, max_disp: int, plan: Optional[Modulation], params: 
                              params.census_border)
     if penalty_image is not None:
         gray = _flip(to_gray(penalty_image))
-    return _flip(_disparities(cost, params, gray, np.ceil(bound))[0])
+    return _flip(_disparities(cost, params, gray, np.ceil(bound), right=False)[0])
 
 
 def sgm(

@@ -116,13 +116,13 @@ STORE, ADD, WTA = 0, 1, 2  # what a sweep does with its partial sum: write it, a
 
 
 @njit(cache=True, fastmath={"nnan", "ninf", "nsz", "arcp", "afn"})  # no reassociation: fixed float sums
-def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpixel, top, packed, B, M, idx):
+def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpixel, top, packed, B, M, idx, want_right):
     """Sweep rows ``i0 <= i < i1`` of one chain (row ``i`` from the top when ``forward``, else
     from the bottom) through its ``ndir + 1`` paths: forward = left->right plus the paths from
     the row above, backward = right->left plus those from below. At each pixel their sum is
     written to ``S`` (STORE), added to it (ADD: the other chain stored its own there), or added
-    and handed to the winner-takes-all (WTA), which writes ``left``/``right`` (H, W) on the spot:
-    the full sum is never stored. ``top``: a value above every summed cost.
+    and handed to the winner-takes-all (WTA), which writes ``left``/``right`` (H, W) on the spot
+    (``right`` only when ``want_right``): the full sum is never stored. ``top``: a value above every summed cost.
 
     Scratch of the chain (kept between calls, so a chain can stop at a row and go on later):
     ``B`` (2K + 1, W, D + 2) with K = ndir + 1 holds every path's costs, row ``parity * K + j``
@@ -193,26 +193,26 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
                     v = _cast(S[y, x, d] + _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1] + B[q2, x2, d + 1]
                                                  + B[q3, x3, d + 1], P1), P1)
                     keys[d] = np.uint32((np.uint32(v) << np.uint32(16)) | idx[d])
-                left[y, x] = wta_pixel_keys(keys, x, W, key_q, subpixel)
+                left[y, x] = wta_pixel_keys(keys, x, W, key_q, subpixel, want_right)
             else:
                 for d in range(D):
                     s[d] = _cast(S[y, x, d] + _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1] + B[q2, x2, d + 1]
                                                     + B[q3, x3, d + 1], P1), P1)
-                left[y, x] = wta_pixel(s, x, W, best_q, arg_q, subpixel, not forward)
-        if mode == WTA:
+                left[y, x] = wta_pixel(s, x, W, best_q, arg_q, subpixel, not forward, want_right)
+        if mode == WTA and want_right:
             for xr in range(W):
                 right[y, xr] = (key_q[W - 1 - xr] & 0xFFFF) if packed else arg_q[W - 1 - xr]
 
 
 @njit(cache=True, parallel=True)
-def _chains(cost, P1, p2, ndir, big, rows, mode, S_fw, S_bw, left, right, subpixel, top, packed, B, M, idx):
+def _chains(cost, P1, p2, ndir, big, rows, mode, S_fw, S_bw, left, right, subpixel, top, packed, B, M, idx, want_right):
     """Rows ``rows[g, 0] <= i < rows[g, 1]`` of the forward chain (g = 0) and of the backward
     chain (g = 1), on two threads (one thread: one after the other, same result), into
     ``S_fw`` and ``S_bw``. The scratch arrays are :func:`_sweep`'s, one per chain along their
     first axis. One call site: the parallel wrapper compiles the sweep once."""
     for g in prange(2):
         _sweep(cost, P1, p2, ndir, g == 0, big, rows[g, 0], rows[g, 1], mode, S_fw if g == 0 else S_bw,
-               left, right, subpixel, top, packed, B[g], M[g], idx)
+               left, right, subpixel, top, packed, B[g], M[g], idx, want_right)
 
 
 def _check(cost: np.ndarray, P1, p2: np.ndarray, paths: int) -> None:
@@ -253,7 +253,7 @@ def _fits_uint16(cost_max: float, P1: float, p2_max: float, paths: int) -> bool:
     return paths * (cost_max + p2_max + P1) < 65536
 
 
-def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel):
+def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel, want_right=True):
     """The two path chains on checked inputs. ``split``: each chain first stores its sum over
     half of the rows into ``S1`` (forward: the top ``ceil(H / 2)``, backward: the others), then,
     after the join between the two :func:`_chains` calls, goes on over the other half, where
@@ -261,14 +261,14 @@ def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel):
     stores its sum over all rows, into ``S1`` and ``S2``. Scratch (fresh each call, kept by
     the chains between their two calls): per chain a (2 ndir + 3) x W x (D + 2) buffer of the
     cost's dtype (3 MB at W = 1242, D = 128, uint16) plus a few rows. Returns (left, right),
-    (H, W) float32 when ``mode`` is WTA."""
+    (H, W) float32 when ``mode`` is WTA (right None unless ``want_right``)."""
     H, W, D = cost.shape
     ndir = 3 if paths == 8 else 1
     K, dt = ndir + 1, cost.dtype
     B = np.full((2, 2 * K + 1, W, D + 2), big, dt)
     B[:, 2 * K, 0, 1 : D + 1] = 0
     shape = (H, W) if mode == WTA else (1, 1)
-    left, right = np.empty(shape, np.float32), np.empty(shape, np.float32)
+    left, right = np.empty(shape, np.float32), np.empty(shape if want_right else (1, 1), np.float32)
     packed = dt == np.uint16
     top = np.uint16(0xFFFF) if packed else np.float32(3e38)
     scratch = (B, np.zeros((2, 2 * K, W), dt), np.arange(D, dtype=np.uint32))
@@ -276,11 +276,11 @@ def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel):
     n = H - m if split else H
     p1 = dt.type(P1)
     _chains(cost, p1, p2, ndir, big, np.array([[0, m], [0, n]]), STORE, S1, S1 if split else S2,
-            left, right, False, top, packed, *scratch)
+            left, right, False, top, packed, *scratch, want_right)
     if split:
         _chains(cost, p1, p2, ndir, big, np.array([[m, H], [n, H]]), mode, S1, S1,
-                left, right, bool(subpixel), top, packed, *scratch)
-    return left, right
+                left, right, bool(subpixel), top, packed, *scratch, want_right)
+    return left, (right if want_right or mode != WTA else None)
 
 
 def aggregate_halves(
@@ -301,23 +301,25 @@ def aggregate_halves(
 
 def aggregate_wta(
     cost: np.ndarray, P1, p2: np.ndarray, paths: int = 8, subpixel: bool = True,
-    cost_max: Optional[float] = None, out: Optional[np.ndarray] = None,
-) -> Tuple[np.ndarray, np.ndarray]:
+    cost_max: Optional[float] = None, out: Optional[np.ndarray] = None, right: bool = True,
+) -> Tuple[np.ndarray, Optional[np.ndarray]]:
     """Aggregation fused with the winner-takes-all: each chain stores its sum over half of
     the rows, then adds its own to the other's pixel by pixel over the other half and picks the
     disparities there, so the full sum and a second partial sum are never stored (one volume
     less to write and read back). Memory: ``cost`` and ``out``, plus 3 MB of scratch per chain.
 
     Same arguments as :func:`aggregate` (``out``: one array shaped and typed like ``cost``
-    for the forward sum). Equal to ``winner_takes_all(aggregate(...), subpixel)``.
+    for the forward sum). Equal to ``winner_takes_all(aggregate(...), subpixel)``. ``right=False``:
+    no right-view map (its per-pixel minima are work the sweeps skip then), for a caller that has its own.
 
     Returns:
-        (left, right) as :func:`gstereo.sgm.wta.winner_takes_all`: (H, W) float32 px.
+        (left, right) as :func:`gstereo.sgm.wta.winner_takes_all`: (H, W) float32 px (right None
+        without ``right``).
     """
     big = _prepare(cost, P1, p2, paths, cost_max)
     cost = np.ascontiguousarray(cost)
     A = _out(out, cost)
-    return _run(cost, P1, p2, paths, big, True, WTA, A, A, subpixel)
+    return _run(cost, P1, p2, paths, big, True, WTA, A, A, subpixel, right)
 
 
 def aggregate(cost: np.ndarray, P1, p2: np.ndarray, paths: int = 8) -> np.ndarray:

@@ -13,11 +13,11 @@ from ..errors import GStereoError
 
 
 @njit(cache=True, fastmath=True)
-def wta_pixel(s, x, W, best_q, arg_q, subpixel, descending):
+def wta_pixel(s, x, W, best_q, arg_q, subpixel, descending, right=True):
     """WTA of one pixel's aggregated costs ``s`` (D,): returns its left disparity (float32 px)
-    and updates the row's right-view minima. The right view is kept in mirrored coordinates
-    ``q = W - 1 - x_r``, so the right pixels ``x - d`` seen by left pixel ``x`` are contiguous
-    in d (branch-free SIMD min/select). Visiting the row in ascending x, the d = 0 candidate
+    and, with ``right``, updates the row's right-view minima. The right view is kept in mirrored
+    coordinates ``q = W - 1 - x_r``, so the right pixels ``x - d`` seen by left pixel ``x`` are
+    contiguous in d (branch-free SIMD min/select). Visiting the row in ascending x, the d = 0 candidate
     opens each right pixel; in descending x (``descending``) the caller fills ``best_q`` with
     a value above every cost first. Ties go to the smaller d either way."""
     D = s.shape[0]
@@ -29,13 +29,13 @@ def wta_pixel(s, x, W, best_q, arg_q, subpixel, descending):
         bd += 1
     base = W - 1 - x
     n = min(D, x + 1)
-    if descending:
+    if right and descending:
         for d in range(n):
             q = np.uint64(base + d)  # unsigned: no wraparound code, contiguous SIMD access
             better = s[d] <= best_q[q]
             best_q[q] = s[d] if better else best_q[q]
             arg_q[q] = d if better else arg_q[q]
-    else:
+    elif right:
         best_q[base] = s[0]
         arg_q[base] = 0
         for d in range(1, n):
@@ -53,11 +53,12 @@ def wta_pixel(s, x, W, best_q, arg_q, subpixel, descending):
 
 
 @njit(cache=True, fastmath=True)
-def wta_pixel_keys(k, x, W, key_q, subpixel):
+def wta_pixel_keys(k, x, W, key_q, subpixel, right=True):
     """:func:`wta_pixel` for uint16 costs packed as uint32 keys ``k[d] = s[d] << 16 | d``
     (D,): one unsigned minimum picks the lowest cost and, among equal ones, the smaller d, for
     the left pixel and for each right pixel ``key_q[q]`` (W,) uint32, in either visiting order
-    (the caller fills ``key_q`` with 0xFFFFFFFF first; right disparity = ``key_q & 0xFFFF``).
+    (the caller fills ``key_q`` with 0xFFFFFFFF first; right disparity = ``key_q & 0xFFFF``; not
+    updated without ``right``).
     No select, no masked store: about 4x faster than :func:`wta_pixel`. Same result."""
     D = k.shape[0]
     b = k[0]
@@ -65,7 +66,7 @@ def wta_pixel_keys(k, x, W, key_q, subpixel):
         b = min(b, k[d])
     bd = np.int64(b & np.uint32(0xFFFF))
     base = W - 1 - x
-    for d in range(min(D, x + 1)):
+    for d in range(min(D, x + 1) if right else 0):
         q = np.uint64(base + d)  # unsigned: no wraparound code, contiguous SIMD access
         key_q[q] = min(key_q[q], k[d])
     f = np.float32(bd)
