@@ -314,3 +314,16 @@ class TestRSGMOptions:
             SGMParams(invalid_cost=-1)
         with pytest.raises(GStereoError, match="p2_rounding"):
             SGMParams(p2_rounding="floor")
+
+
+def test_flip_mirrors_every_layout():
+    # the right view runs on mirrored images: cv2.flip where OpenCV takes the array, numpy elsewhere
+    from gstereo.sgm import _flip
+
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 255, (5, 7, 3)).astype(np.uint8)
+    for a in (rgb, rgb[:, 1:], rgb[..., 0], rng.random((5, 7)).astype(np.float32), rng.random((5, 7, 1)).astype(np.float32),
+              rng.random((5, 7)), np.zeros((5, 7), bool), rng.integers(0, 9, (5, 7)).astype(np.uint16)):
+        f = _flip(a)
+        assert f.dtype == a.dtype and f.flags.c_contiguous
+        np.testing.assert_array_equal(f, a[:, ::-1])

@@ -330,6 +330,10 @@ def _cost_bound(params: SGMParams) -> float:
 
 
 def _flip(a: np.ndarray) -> np.ndarray:
+    """(H, W[, C]) mirrored left-right, C-contiguous: ``cv2.flip`` for images and maps (vectorised, unlike
+    numpy's copy of a reversed view of a colour image), numpy for what OpenCV does not take."""
+    if a.dtype in (np.uint8, np.uint16, np.float32) and (a.ndim == 2 or (a.ndim == 3 and a.shape[2] in (3, 4))):
+        return cv2.flip(np.ascontiguousarray(a), 1)
     return np.ascontiguousarray(a[:, ::-1])
 
 
