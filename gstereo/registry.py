@@ -55,6 +55,10 @@ class Registry:
                                f"known: {', '.join(self.names())}")
         return self._entries[name]
 
+    def parameters(self, name: str) -> Dict[str, inspect.Parameter]:
+        """The parameters of ``name``'s constructor by name (what ``create`` checks, what callers may offer)."""
+        return dict(inspect.signature(self.get(name)).parameters)
+
     def create(self, name: str, **kwargs: Any) -> Any:
         """Build ``name``; keyword arguments that are ``None`` are dropped (defaults win).
 
@@ -63,7 +67,7 @@ class Registry:
         """
         fn = self.get(name)
         kw = {k: v for k, v in kwargs.items() if v is not None}
-        params = inspect.signature(fn).parameters.values()
+        params = self.parameters(name).values()
         named = {p.name: (None if p.default is p.empty else p.default) for p in params
                  if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
         open_ended = any(p.kind == p.VAR_KEYWORD for p in params)

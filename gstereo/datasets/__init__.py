@@ -24,10 +24,8 @@ def list_datasets() -> list:
 def default_split(name: str) -> Optional[str]:
     """The split ``create_dataset(name)`` reads when none is given (its constructor's default), e.g.
     ``trainingQ``; None for a dataset without splits."""
-    import inspect
-
     _import_all()
-    p = inspect.signature(DATASETS.get(name)).parameters.get("split")
+    p = DATASETS.parameters(name).get("split")
     return None if p is None or p.default is p.empty else p.default
 
 

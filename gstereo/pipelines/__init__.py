@@ -21,10 +21,8 @@ def create_pipeline(name: str, **kwargs) -> Pipeline:
 def takes(name: str, arg: str) -> bool:
     """Whether pipeline ``name``'s factory names keyword ``arg`` (what the runner offers: the run's
     ``device`` and ``search_range``; SGM takes neither)."""
-    import inspect
-
     _import_all()
-    return arg in inspect.signature(PIPELINES.get(name)).parameters
+    return arg in PIPELINES.parameters(name)
 
 
 def list_pipelines() -> list:
