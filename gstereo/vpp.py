@@ -43,7 +43,7 @@ import numpy as np
 from numba import njit
 
 from .errors import GStereoError
-from .hints import hints_to_right
+from .warp import hints_to_right
 
 PATTERNS = ("random", "uniform", "histogram")
 GUIDANCE = ("modulation", "vpp")
@@ -156,7 +156,7 @@ def _unwarp(warped, flag):
 def occlusion_mask(hints: np.ndarray, mask: np.ndarray, params: VPPParams = VPPParams()) -> np.ndarray:
     """Hints that VPP treats as occluded in the right view (reference ``occlusion_heuristic``).
 
-    1. Warp the hints to the right view (:func:`gstereo.hints.hints_to_right`: (x, y, d) ->
+    1. Warp the hints to the right view (:func:`gstereo.warp.hints_to_right`: (x, y, d) ->
        (x - round(d), y), half to even as the reference's Python ``round``; a collision keeps the
        larger disparity). 2. Around every warped hint c, a hint n in the rx x ry window (dx in
        [-4, 4], dy in [-4, 3] at the defaults) with d_n < d_c is occluded when

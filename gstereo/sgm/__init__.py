@@ -34,7 +34,8 @@ import cv2
 import numpy as np
 
 from ..errors import GStereoError
-from ..hints import check_hints, hints_to_right
+from ..hints import check_hints
+from ..warp import hints_to_right
 from .aggregate import _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, p2_maps
 from .census import BORDERS, census_transform
 from .cost import hamming_cost

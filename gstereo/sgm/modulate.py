@@ -7,7 +7,7 @@ cost rows by them, so unhinted pixels are never touched (modulating the dense vo
 more, every bin of the hinted rows through torch 3x more): in place (:func:`modulate_cost`), or
 as the census cost kernel writes each row (``hamming_cost(modulation=)``, no second pass over
 the hinted rows). :func:`right_view_plan` moves the plan to the right view
-(:func:`gstereo.hints.hints_to_right`), to guide its SGM the same way.
+(:func:`gstereo.warp.hints_to_right`), to guide its SGM the same way.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ from numba import njit
 
 from .. import guidance
 from ..errors import GStereoError
-from ..hints import hint_pixels, right_view_index
+from ..hints import hint_pixels
+from ..warp import right_view_index
 
 WINDOW = 7.0  # c: beyond 5.9 c the dissimilarity weight rounds to k in float32
 ROUNDINGS = ("nearest", "trunc")  # how float products become integer costs or penalties
@@ -81,7 +82,7 @@ def modulation_plan(hints: np.ndarray, hint_mask: np.ndarray, k: float = 10.0, c
 
 
 def right_view_plan(plan: Modulation) -> Modulation:
-    """``plan``'s hints seen from the right view (:func:`gstereo.hints.hints_to_right`), on the mirrored right
+    """``plan``'s hints seen from the right view (:func:`gstereo.warp.hints_to_right`), on the mirrored right
     image's grid, where the right-view SGM runs as left SGM on the mirrored, swapped pair. The
     weights are the left hints' own (they depend on g only)."""
     index = right_view_index(plan.ys, plan.xs, plan.g, plan.index.shape[1], np.full_like(plan.index, -1), True)
