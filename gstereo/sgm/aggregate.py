@@ -115,6 +115,24 @@ def _p2_adaptive(gray, dirs, P1, P2, gamma, mode, out):
 STORE, ADD, WTA = 0, 1, 2  # what a sweep does with its partial sum: write it, add it, add it + WTA
 
 
+@njit(cache=True, inline="always")
+def _path(B, src, dst, cost, co, D, P1, pm, jump, big):
+    """One path at one pixel: ``B[dst + 1 + d] = C(d) + min(L(d), L(d -+ 1) + P1, jump) - pm``
+    for d < D, with ``L = B[src + 1 + d]`` the predecessor's costs between two sentinels, ``C =
+    cost[co + d]``, ``jump = pm + P2`` and ``pm`` the predecessor's minimum; returns the new minimum.
+    Unsigned offsets into flat arrays: no wraparound code in the SIMD loop."""
+    m = big
+    one, two = np.uint64(1), np.uint64(2)
+    for i in range(D):
+        d = np.uint64(i)
+        a = _cast(min(B[src + d], B[src + d + two]) + P1, P1)
+        v = min(min(B[src + d + one], a), jump)
+        o = _cast(cost[co + d] + v - pm, P1)
+        B[dst + d + one] = o
+        m = min(m, o)
+    return m
+
+
 @njit(cache=True, fastmath={"nnan", "ninf", "nsz", "arcp", "afn"})  # no reassociation: fixed float sums
 def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpixel, top, packed, B, M, idx, want_right):
     """Sweep rows ``i0 <= i < i1`` of one chain (row ``i`` from the top when ``forward``, else
@@ -125,29 +143,32 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     (``right`` only when ``want_right``): the full sum is never stored. ``top``: a value above every summed cost.
 
     Scratch of the chain (kept between calls, so a chain can stop at a row and go on later):
-    ``B`` (2K + 1, W, D + 2) with K = ndir + 1 holds every path's costs, row ``parity * K + j``
-    (j < ndir the paths from the previous row, j = ndir the horizontal one) for the current and
-    previous image rows, and a last row whose slot 0 is the all-zero predecessor of a path's
-    first pixel (with P2 = 0 the recurrence then gives ``L = C``); each slot holds D + 2
-    entries, the values at 1..D between two sentinels ``big`` that never win a minimum. ``M``
-    (2K, W): each slot's minimum. WTA: uint16 sums (``packed``) go through :func:`wta_pixel_keys`
+    ``B`` (2, K, W + 2, D + 2) with K = ndir + 1: per row parity (current and previous image
+    row) and path (j < ndir the paths from the previous row: vertical, then the predecessors at
+    x - 1 and x + 1; j = ndir the horizontal one), the costs of image column x at column x + 1,
+    values at 1..D between two sentinels ``big`` that never win a minimum. Columns 0 and W + 1,
+    and every column before the first row, hold zeros and minimum 0: a path's first pixel then
+    gets ``L = C`` from the recurrence, with no test in the pixel loop. ``M`` (2, K, W + 2): the
+    minima. WTA: uint16 sums (``packed``) go through :func:`wta_pixel_keys`
     (``idx`` = arange(D) uint32), float32 ones through :func:`wta_pixel`. The arrays those take
     are allocated here, not views of one shared array: a call passing an array updates its
     refcount atomically, and two threads updating the same count serialise on its cache line
     (``benchmarks/bench_kernels.py`` on two threads shows it). Elsewhere arrays are
-    indexed directly, with no helper calls or views in the pixel loop.
+    indexed directly, with no helper calls or views in the pixel loop; each path is written
+    out (:func:`_path`), so the pixel loop computes no path index (1.3x faster than a loop over paths).
     """
     H, W, D = cost.shape
     K = ndir + 1
-    Z = 2 * K
-    dxs = np.array([0, 1, -1])
+    Wp, Dp = W + 2, D + 2
+    C, Sf, Bf = cost.reshape(-1), S.reshape(-1), B.reshape(-1)
     base, hdir, step = (2, 0, 1) if forward else (5, 1, -1)
-    zero = _cast(0, P1)
+    one = np.uint64(1)
+    zero_row = np.uint64(0)  # column 0 of parity 0, path 0: always zeros
     s, keys = np.empty(D, cost.dtype), np.empty(D, np.uint32)
     best_q, arg_q, key_q = np.empty(W, cost.dtype), np.zeros(W, np.int32), np.empty(W, np.uint32)
     for i in range(i0, i1):
         y = i if forward else H - 1 - i
-        cur, prv = (i % 2) * K, ((i + 1) % 2) * K
+        cur, prv = i % 2, (i + 1) % 2
         if mode == WTA:
             best_q[:] = top
             key_q[:] = 0xFFFFFFFF
@@ -157,47 +178,53 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
             for q in range(0, D, 32):  # 64-byte lines of uint16 (every other one for float32: enough)
                 _prefetch(cost, y, xn, q)
                 _prefetch(S, y, xn, q)
-            for j in range(K):
-                if j == ndir:  # horizontal: predecessor in this row
-                    px, pi, r = x - step, cur + j, hdir
-                    first = t == 0
-                else:
-                    px, pi, r = x - dxs[j], prv + j, base + j
-                    first = i == 0 or px < 0 or px >= W
-                if first:
-                    pi, px, pm, pen = Z, 0, zero, zero
-                else:
-                    pm, pen = M[pi, px], p2[r, y, x]
-                oi = cur + j
-                jump = _cast(pm + pen, P1)
-                m = big
-                for d in range(D):
-                    a = _cast(min(B[pi, px, d], B[pi, px, d + 2]) + P1, P1)
-                    v = min(min(B[pi, px, d + 1], a), jump)
-                    o = _cast(cost[y, x, d] + v - pm, P1)
-                    B[oi, x, d + 1] = o
-                    m = min(m, o)
-                M[oi, x] = m
+            c = x + 1
+            co = np.uint64((y * W + x) * D)
+            # the paths from the previous row, then the horizontal one (its predecessor: this row)
+            r0 = np.uint64((cur * K * Wp + c) * Dp)
+            pm = M[prv, 0, c]
+            M[cur, 0, c] = _path(Bf, np.uint64((prv * K * Wp + c) * Dp), r0, C, co, D, P1, pm,
+                                 _cast(pm + p2[base, y, x], P1), big)
+            r1, r2 = zero_row, zero_row
+            if ndir == 3:
+                r1 = np.uint64(((cur * K + 1) * Wp + c) * Dp)
+                pm = M[prv, 1, c - 1]
+                M[cur, 1, c] = _path(Bf, np.uint64(((prv * K + 1) * Wp + c - 1) * Dp), r1, C, co, D, P1, pm,
+                                     _cast(pm + p2[base + 1, y, x], P1), big)
+                r2 = np.uint64(((cur * K + 2) * Wp + c) * Dp)
+                pm = M[prv, 2, c + 1]
+                M[cur, 2, c] = _path(Bf, np.uint64(((prv * K + 2) * Wp + c + 1) * Dp), r2, C, co, D, P1, pm,
+                                     _cast(pm + p2[base + 2, y, x], P1), big)
+            rh = np.uint64(((cur * K + ndir) * Wp + c) * Dp)
+            pm = M[cur, ndir, c - step]
+            M[cur, ndir, c] = _path(Bf, np.uint64(((cur * K + ndir) * Wp + c - step) * Dp), rh, C, co, D, P1, pm,
+                                    _cast(pm + p2[hdir, y, x], P1), big)
             # this chain's sum, in the order v + diagonals + h (float: A + B is the same either way);
-            # with 4 paths the last two terms read the zero slot
-            q2, x2, q3, x3 = (cur + 2, x, cur + 3, x) if ndir == 3 else (Z, 0, Z, 0)
+            # with 4 paths: v + h + 0 + 0
+            if ndir == 1:
+                r1, rh = rh, zero_row
             if mode == STORE:
-                for d in range(D):
-                    S[y, x, d] = _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1] + B[q2, x2, d + 1] + B[q3, x3, d + 1], P1)
+                for k in range(D):
+                    d = np.uint64(k) + one
+                    Sf[co + d - one] = _cast(Bf[r0 + d] + Bf[r1 + d] + Bf[r2 + d] + Bf[rh + d], P1)
             elif mode == ADD:
-                for d in range(D):
-                    S[y, x, d] = _cast(S[y, x, d] + _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1] + B[q2, x2, d + 1]
-                                                          + B[q3, x3, d + 1], P1), P1)
+                for k in range(D):
+                    d = np.uint64(k) + one
+                    Sf[co + d - one] = _cast(Sf[co + d - one] + _cast(Bf[r0 + d] + Bf[r1 + d] + Bf[r2 + d] + Bf[rh + d],
+                                                                      P1), P1)
             elif packed:
-                for d in range(D):
-                    v = _cast(S[y, x, d] + _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1] + B[q2, x2, d + 1]
-                                                 + B[q3, x3, d + 1], P1), P1)
-                    keys[d] = np.uint32((np.uint32(v) << np.uint32(16)) | idx[d])
-                left[y, x] = wta_pixel_keys(keys, x, W, key_q, subpixel, want_right)
+                kb = np.uint32(0xFFFFFFFF)
+                for k in range(D):
+                    d = np.uint64(k) + one
+                    v = _cast(Sf[co + d - one] + _cast(Bf[r0 + d] + Bf[r1 + d] + Bf[r2 + d] + Bf[rh + d], P1), P1)
+                    key = np.uint32((np.uint32(v) << np.uint32(16)) | idx[k])
+                    keys[k] = key
+                    kb = min(kb, key)
+                left[y, x] = wta_pixel_keys(keys, kb, x, W, key_q, subpixel, want_right)
             else:
-                for d in range(D):
-                    s[d] = _cast(S[y, x, d] + _cast(B[cur, x, d + 1] + B[cur + 1, x, d + 1] + B[q2, x2, d + 1]
-                                                    + B[q3, x3, d + 1], P1), P1)
+                for k in range(D):
+                    d = np.uint64(k) + one
+                    s[k] = _cast(Sf[co + d - one] + _cast(Bf[r0 + d] + Bf[r1 + d] + Bf[r2 + d] + Bf[rh + d], P1), P1)
                 left[y, x] = wta_pixel(s, x, W, best_q, arg_q, subpixel, not forward, want_right)
         if mode == WTA and want_right:
             for xr in range(W):
@@ -259,19 +286,19 @@ def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel, want_right=Tru
     after the join between the two :func:`_chains` calls, goes on over the other half, where
     the other chain's sum waits, with ``mode`` (ADD or WTA). Without ``split`` each chain
     stores its sum over all rows, into ``S1`` and ``S2``. Scratch (fresh each call, kept by
-    the chains between their two calls): per chain a (2 ndir + 3) x W x (D + 2) buffer of the
-    cost's dtype (3 MB at W = 1242, D = 128, uint16) plus a few rows. Returns (left, right),
+    the chains between their two calls): per chain a 2 x (ndir + 1) x (W + 2) x (D + 2) buffer of
+    the cost's dtype (2.6 MB at W = 1242, D = 128, uint16) plus a few rows. Returns (left, right),
     (H, W) float32 when ``mode`` is WTA (right None unless ``want_right``)."""
     H, W, D = cost.shape
     ndir = 3 if paths == 8 else 1
     K, dt = ndir + 1, cost.dtype
-    B = np.full((2, 2 * K + 1, W, D + 2), big, dt)
-    B[:, 2 * K, 0, 1 : D + 1] = 0
+    B = np.full((2, 2, K, W + 2, D + 2), big, dt)  # per chain: (parity, path, column, sentinel + D + sentinel)
+    B[..., 1 : D + 1] = 0
     shape = (H, W) if mode == WTA else (1, 1)
     left, right = np.empty(shape, np.float32), np.empty(shape if want_right else (1, 1), np.float32)
     packed = dt == np.uint16
     top = np.uint16(0xFFFF) if packed else np.float32(3e38)
-    scratch = (B, np.zeros((2, 2 * K, W), dt), np.arange(D, dtype=np.uint32))
+    scratch = (B, np.zeros((2, 2, K, W + 2), dt), np.arange(D, dtype=np.uint32))
     m = (H + 1) // 2 if split else H  # rows of the first call, forward and backward chain
     n = H - m if split else H
     p1 = dt.type(P1)

@@ -53,17 +53,14 @@ def wta_pixel(s, x, W, best_q, arg_q, subpixel, descending, right=True):
 
 
 @njit(cache=True, fastmath=True)
-def wta_pixel_keys(k, x, W, key_q, subpixel, right=True):
+def wta_pixel_keys(k, b, x, W, key_q, subpixel, right=True):
     """:func:`wta_pixel` for uint16 costs packed as uint32 keys ``k[d] = s[d] << 16 | d``
-    (D,): one unsigned minimum picks the lowest cost and, among equal ones, the smaller d, for
-    the left pixel and for each right pixel ``key_q[q]`` (W,) uint32, in either visiting order
-    (the caller fills ``key_q`` with 0xFFFFFFFF first; right disparity = ``key_q & 0xFFFF``; not
-    updated without ``right``).
+    (D,) whose minimum ``b`` the caller found as it wrote them: one unsigned minimum picks the
+    lowest cost and, among equal ones, the smaller d, for the left pixel and for each right
+    pixel ``key_q[q]`` (W,) uint32, in either visiting order (the caller fills ``key_q`` with
+    0xFFFFFFFF first; right disparity = ``key_q & 0xFFFF``; not updated without ``right``).
     No select, no masked store: about 4x faster than :func:`wta_pixel`. Same result."""
     D = k.shape[0]
-    b = k[0]
-    for d in range(1, D):
-        b = min(b, k[d])
     bd = np.int64(b & np.uint32(0xFFFF))
     base = W - 1 - x
     for d in range(min(D, x + 1) if right else 0):
