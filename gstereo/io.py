@@ -7,7 +7,9 @@ missing, unreadable or malformed. Disparities come back as (H, W) float32 pixels
 
 from __future__ import annotations
 
+import os
 import re
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Dict, Tuple, Union
 
@@ -167,6 +169,20 @@ def read_image(path: PathLike) -> np.ndarray:
     if img is None:
         raise GStereoError(f"{p}: unreadable image")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+_READERS: Dict[int, ThreadPoolExecutor] = {}  # one reader thread per process (a forked worker makes its own)
+
+
+def read_pair(left: PathLike, right: PathLike) -> Tuple[np.ndarray, np.ndarray]:
+    """:func:`read_image` of a stereo pair, the right image decoded on a second thread meanwhile
+    (OpenCV's decoders release the GIL: a KITTI pair takes about as long as one image). Errors as
+    :func:`read_image`, the left image's first."""
+    pool = _READERS.get(os.getpid())
+    if pool is None:
+        pool = _READERS[os.getpid()] = ThreadPoolExecutor(1, thread_name_prefix="gstereo-read")
+    right_img = pool.submit(read_image, right)
+    return read_image(left), right_img.result()
 
 
 # ------------------------------------------------------------------------------------ calib files

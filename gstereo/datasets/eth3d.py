@@ -14,7 +14,7 @@ from typing import Any, Dict, List, Optional
 
 
 from ..errors import GStereoError
-from ..io import read_gray, read_image, read_middlebury_calib, read_pfm_disparity
+from ..io import read_gray, read_middlebury_calib, read_pair, read_pfm_disparity
 from . import DATASETS
 from .base import StereoDataset, StereoSample, no_gt, require_dir, select_scenes
 
@@ -61,7 +61,7 @@ class ETH3D(StereoDataset):
         self.max_disp = max_disp
 
     def load(self, item: Dict[str, Any]) -> StereoSample:
-        left = read_image(item["left"])
+        left, right = read_pair(item["left"], item["right"])
         disp, valid = read_pfm_disparity(item["disp"]) if item["disp"] is not None else no_gt(left)
         noc = None
         if item["noc"] is not None:
@@ -70,7 +70,7 @@ class ETH3D(StereoDataset):
         if "ndisp" in calib:
             calib["ndisp_calib"] = calib.pop("ndisp")
         return StereoSample(
-            name=item["name"], left=left, right=read_image(item["right"]),
+            name=item["name"], left=left, right=right,
             disp=disp, valid=valid, noc=noc, calib=calib, max_disp=self.max_disp or self.default_max_disp,
         )
 

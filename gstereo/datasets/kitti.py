@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 from ..errors import GStereoError
-from ..io import read_image, read_kitti_calib, read_kitti_png
+from ..io import read_kitti_calib, read_kitti_png, read_pair
 from . import DATASETS
 from .base import StereoDataset, StereoSample, no_gt, require_dir, select_scenes
 
@@ -74,7 +74,7 @@ class KITTIStereo(StereoDataset):
         return dict(focal=f, baseline=float(pl[3] - pr[3]) / f, cx=float(pl[2]), cy=float(pl[6]), source=str(path))
 
     def load(self, item: Dict[str, Any]) -> StereoSample:
-        left = read_image(item["left"])
+        left, right = read_pair(item["left"], item["right"])
         disp, valid = read_kitti_png(item["disp"]) if item["disp"] is not None else no_gt(left)
         if disp.shape != left.shape[:2]:
             raise GStereoError(f"{item['disp']}: GT is {_wh(disp)}, its image {item['left']} is {_wh(left)}")
@@ -85,7 +85,7 @@ class KITTIStereo(StereoDataset):
                 raise GStereoError(f"{item['noc']}: non-occlusion GT is {_wh(noc)}, {item['disp']} is {_wh(disp)}")
             noc &= valid
         return StereoSample(
-            name=item["name"], left=left, right=read_image(item["right"]),
+            name=item["name"], left=left, right=right,
             disp=disp, valid=valid, noc=noc, calib=self._calib(item["calib"]),
             max_disp=self.max_disp or self.default_max_disp,
         )

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import GStereoError
 from ..hints import depth_to_disparity
-from ..io import read_image, read_kitti_png
+from ..io import read_kitti_png, read_pair
 from ..lidar import Calib, read_object_calib, read_raw_calib
 from . import DATASETS
 from .base import StereoDataset, StereoSample, require_dir, select_scenes
@@ -105,7 +105,7 @@ class KITTIRaw(StereoDataset):
     def load(self, item: Dict[str, Any]) -> StereoSample:
         calib = self.calib(item["date_dir"])
         depth = read_depth_png(item["gt"])
-        left, right = read_image(item["left"]), read_image(item["right"])
+        left, right = read_pair(item["left"], item["right"])
         if depth.shape != left.shape[:2]:
             raise GStereoError(f"{item['gt']}: GT {depth.shape} does not match image {left.shape[:2]}")
         disp = depth_to_disparity(depth, calib.focal, calib.baseline)
@@ -144,7 +144,7 @@ class KITTIVelodyneFrames(StereoDataset):
         self.items = select_scenes(items, scenes, "KITTI Velodyne frames")
 
     def load(self, item: Dict[str, Any]) -> StereoSample:
-        left, right = read_image(item["left"]), read_image(item["right"])
+        left, right = read_pair(item["left"], item["right"])
         calib = read_object_calib(item["calib"])
         H, W = left.shape[:2]
         return StereoSample(

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from ..errors import GStereoError
-from ..io import read_gray, read_image, read_middlebury_calib, read_pfm_disparity, read_scaled_png
+from ..io import read_gray, read_middlebury_calib, read_pair, read_pfm_disparity, read_scaled_png
 from . import DATASETS
 from .base import StereoDataset, StereoSample, no_gt, require_dir, select_scenes
 
@@ -131,7 +131,7 @@ class Middlebury(StereoDataset):
 
     def load(self, item: Dict[str, Any]) -> StereoSample:
         s = item["scale"]
-        left, right = read_image(item["left"]), read_image(item["right"])
+        left, right = read_pair(item["left"], item["right"])
         disp, valid = read_pfm_disparity(item["disp"]) if item["disp"] is not None else no_gt(left)
         mask = read_gray(item["noc"], "occlusion mask") if item["noc"] is not None else None
         for what, path, a in (("right image", item["right"], right), ("GT", item["disp"], disp),
@@ -196,8 +196,9 @@ class MiddleburyV2(StereoDataset):
         disp, valid = read_scaled_png(item["disp"], scale)
         noc = None if item["noc"] is None else (read_gray(item["noc"], "occlusion mask") == 255) & valid
         calib = {"scale": scale} if top is None else {"scale": scale, "ndisp": top + 1}
+        left, right = read_pair(item["left"], item["right"])
         return StereoSample(
-            name=item["name"], left=read_image(item["left"]), right=read_image(item["right"]),
+            name=item["name"], left=left, right=right,
             disp=disp, valid=valid, noc=noc, calib=calib,
             max_disp=self.max_disp or calib.get("ndisp", self.default_max_disp),
         )
@@ -231,8 +232,9 @@ class Middlebury2006(StereoDataset):
 
     def load(self, item: Dict[str, Any]) -> StereoSample:
         disp, valid = read_scaled_png(item["disp"], self.factor)
+        left, right = read_pair(item["left"], item["right"])
         return StereoSample(
-            name=item["name"], left=read_image(item["left"]), right=read_image(item["right"]),
+            name=item["name"], left=left, right=right,
             disp=disp, valid=valid, noc=None, calib={"scale": self.factor},
             max_disp=self.max_disp or self.default_max_disp,
         )

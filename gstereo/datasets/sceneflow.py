@@ -18,7 +18,7 @@ from typing import Any, Dict, List, Optional
 
 
 from ..errors import GStereoError
-from ..io import read_image, read_pfm_disparity
+from ..io import read_pair, read_pfm_disparity
 from . import DATASETS
 from .base import StereoDataset, StereoSample, require_dir, select_scenes
 
@@ -122,8 +122,9 @@ class SceneFlow(StereoDataset):
 
     def load(self, item: Dict[str, Any]) -> StereoSample:
         disp, valid = read_pfm_disparity(item["disp"])
+        left, right = read_pair(item["left"], item["right"])
         return StereoSample(
-            name=item["name"], left=read_image(item["left"]), right=read_image(item["right"]),
+            name=item["name"], left=left, right=right,
             disp=disp, valid=valid, noc=None, calib={"focal": item["focal"], "baseline": 1.0},
             max_disp=self.max_disp or self.default_max_disp,
         )

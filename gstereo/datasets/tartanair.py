@@ -16,7 +16,7 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from ..errors import GStereoError
-from ..io import read_image
+from ..io import read_pair
 from . import DATASETS
 from .base import StereoDataset, StereoSample, require_dir, select_scenes
 
@@ -71,8 +71,9 @@ class TartanAir(StereoDataset):
             disp = a if item["kind"] == "disp" else (CALIB["focal"] * CALIB["baseline"]) / a
         valid = np.isfinite(disp) & (disp > 0)
         disp = np.where(valid, disp, 0.0).astype(np.float32)
+        left, right = read_pair(item["left"], item["right"])
         return StereoSample(
-            name=item["name"], left=read_image(item["left"]), right=read_image(item["right"]),
+            name=item["name"], left=left, right=right,
             disp=disp, valid=valid, noc=None, calib=dict(CALIB), max_disp=self.max_disp or self.default_max_disp,
         )
 
