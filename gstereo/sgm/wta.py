@@ -52,7 +52,7 @@ def wta_pixel(s, x, W, best_q, arg_q, subpixel, descending, right=True):
     return f
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, inline="always")
 def wta_pixel_keys(k, b, x, W, key_q, subpixel, right=True):
     """:func:`wta_pixel` for uint16 costs packed as uint32 keys ``k[d] = s[d] << 16 | d``
     (D,) whose minimum ``b`` the caller found as it wrote them: one unsigned minimum picks the
