@@ -36,7 +36,7 @@ import numpy as np
 from ..errors import GStereoError
 from ..hints import check_hints
 from ..warp import hints_to_right
-from .aggregate import _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, p2_maps
+from .aggregate import _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, aligned_empty, p2_maps
 from .census import BORDERS, census_transform
 from .cost import hamming_cost
 from .modulate import ROUNDINGS, Modulation, modulate_cost, modulation_plan, right_view_plan
@@ -182,7 +182,7 @@ def _buffer(name: str, shape: Tuple[int, ...], dtype) -> np.ndarray:
     buf = getattr(_WORKSPACE, name, None)
     if buf is None or buf.shape != tuple(shape) or buf.dtype != dtype:
         setattr(_WORKSPACE, name, None)  # free the old one before allocating
-        buf = np.empty(shape, dtype)
+        buf = aligned_empty(shape, dtype)
         setattr(_WORKSPACE, name, buf)
     return buf
 

@@ -36,6 +36,17 @@ from .wta import wta_pixel, wta_pixel_keys
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
 
 
+def aligned_empty(shape, dtype, align: int = 64, lead: int = 0) -> np.ndarray:
+    """``np.empty(shape, dtype)`` (C-contiguous) whose flat element ``lead`` starts an ``align``-byte
+    boundary. NumPy puts large arrays 16 bytes past a page, so every other 32-byte SIMD access of
+    a (H, W, 128) uint16 volume straddles two cache lines; the sweeps' loads are their bottleneck."""
+    dt = np.dtype(dtype)
+    n = int(np.prod(shape))
+    raw = np.empty(n + lead + align // dt.itemsize, dt)
+    off = ((-(raw.ctypes.data + lead * dt.itemsize)) % align) // dt.itemsize
+    return raw[off : off + n].reshape(shape)
+
+
 def p2_maps(
     gray: Optional[np.ndarray], shape, P1: float, P2: float, gamma: float, dtype, rounding: str = "nearest",
 ) -> np.ndarray:
@@ -143,7 +154,7 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     (``right`` only when ``want_right``): the full sum is never stored. ``top``: a value above every summed cost.
 
     Scratch of the chain (kept between calls, so a chain can stop at a row and go on later):
-    ``B`` (2, K, W + 2, D + 2) with K = ndir + 1: per row parity (current and previous image
+    ``B`` (2, K, W + 2, >= D + 2) with K = ndir + 1: per row parity (current and previous image
     row) and path (j < ndir the paths from the previous row: vertical, then the predecessors at
     x - 1 and x + 1; j = ndir the horizontal one), the costs of image column x at column x + 1,
     values at 1..D between two sentinels ``big`` that never win a minimum. Columns 0 and W + 1,
@@ -159,7 +170,7 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     """
     H, W, D = cost.shape
     K = ndir + 1
-    Wp, Dp = W + 2, D + 2
+    Wp, Dp = W + 2, B.shape[-1]
     C, Sf, Bf = cost.reshape(-1), S.reshape(-1), B.reshape(-1)
     base, hdir, step = (2, 0, 1) if forward else (5, 1, -1)
     one = np.uint64(1)
@@ -269,7 +280,7 @@ def _prepare(cost: np.ndarray, P1, p2: np.ndarray, paths: int, cost_max: Optiona
 
 def _out(buf: Optional[np.ndarray], cost: np.ndarray) -> np.ndarray:
     if buf is None:
-        return np.empty_like(cost)
+        return aligned_empty(cost.shape, cost.dtype)
     if buf.shape != cost.shape or buf.dtype != cost.dtype or not buf.flags.c_contiguous:
         raise GStereoError(f"out arrays must be C-contiguous {cost.shape} {cost.dtype}, got {buf.shape} {buf.dtype}")
     return buf
@@ -286,13 +297,16 @@ def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel, want_right=Tru
     after the join between the two :func:`_chains` calls, goes on over the other half, where
     the other chain's sum waits, with ``mode`` (ADD or WTA). Without ``split`` each chain
     stores its sum over all rows, into ``S1`` and ``S2``. Scratch (fresh each call, kept by
-    the chains between their two calls): per chain a 2 x (ndir + 1) x (W + 2) x (D + 2) buffer of
-    the cost's dtype (2.6 MB at W = 1242, D = 128, uint16) plus a few rows. Returns (left, right),
+    the chains between their two calls): per chain a 2 x (ndir + 1) x (W + 2) x (D + 2, rounded up to 16) buffer
+    of the cost's dtype (2.9 MB at W = 1242, D = 128, uint16) plus a few rows. Returns (left, right),
     (H, W) float32 when ``mode`` is WTA (right None unless ``want_right``)."""
     H, W, D = cost.shape
     ndir = 3 if paths == 8 else 1
     K, dt = ndir + 1, cost.dtype
-    B = np.full((2, 2, K, W + 2, D + 2), big, dt)  # per chain: (parity, path, column, sentinel + D + sentinel)
+    # per chain: (parity, path, column, sentinel + D + sentinel, padded so that every row's
+    # values start a 32-byte boundary)
+    B = aligned_empty((2, 2, K, W + 2, (D + 2 + 15) // 16 * 16), dt, 32, lead=1)
+    B[...] = big
     B[..., 1 : D + 1] = 0
     shape = (H, W) if mode == WTA else (1, 1)
     left, right = np.empty(shape, np.float32), np.empty(shape if want_right else (1, 1), np.float32)
@@ -364,7 +378,7 @@ def aggregate(cost: np.ndarray, P1, p2: np.ndarray, paths: int = 8) -> np.ndarra
     """
     big = _prepare(cost, P1, p2, paths, None)
     cost = np.ascontiguousarray(cost)
-    S = np.empty_like(cost)
+    S = aligned_empty(cost.shape, cost.dtype)
     _run(cost, P1, p2, paths, big, True, ADD, S, S, False)
     return S
 
