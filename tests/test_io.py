@@ -8,7 +8,7 @@ import pytest
 
 from gstereo.errors import GStereoError
 from gstereo.io import (read_gray, read_image, read_kitti_calib, read_kitti_png, read_middlebury_calib,
-                        read_pfm, read_scaled_png, write_kitti_png, write_pfm)
+                        read_pair, read_pfm, read_scaled_png, write_kitti_png, write_pfm)
 from tests.conftest import need
 
 
@@ -112,6 +112,18 @@ class TestImage:
         (tmp_path / "junk.png").write_bytes(b"\x89PNG garbage")
         with pytest.raises(GStereoError, match="unreadable image"):
             read_image(tmp_path / "junk.png")
+
+    def test_pair_equals_two_reads_and_names_the_bad_file(self, tmp_path):
+        rng = np.random.default_rng(0)
+        for name in ("l.png", "r.png"):
+            cv2.imwrite(str(tmp_path / name), rng.integers(0, 256, (5, 9, 3)).astype(np.uint8))
+        left, right = read_pair(tmp_path / "l.png", tmp_path / "r.png")
+        np.testing.assert_array_equal(left, read_image(tmp_path / "l.png"))
+        np.testing.assert_array_equal(right, read_image(tmp_path / "r.png"))
+        with pytest.raises(GStereoError, match="not found.*none.png"):
+            read_pair(tmp_path / "l.png", tmp_path / "none.png")  # raised from the reader thread
+        with pytest.raises(GStereoError, match="not found.*none.png"):
+            read_pair(tmp_path / "none.png", tmp_path / "r.png")
 
 
 class TestCalib:

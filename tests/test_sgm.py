@@ -15,6 +15,7 @@ from gstereo.sgm import (
     SGMParams, aggregate, aggregate_numpy, aggregate_wta, census_transform, fill_invalid, hamming_cost,
     lr_check, modulate_cost, p2_maps, sgm, sgm_from_cost, winner_takes_all,
 )
+from gstereo.sgm.aggregate import aligned_empty
 from tests.conftest import need
 
 
@@ -116,6 +117,13 @@ class TestAggregate:
             only, none = aggregate_wta(cost.astype(dtype), 4, p2.astype(dtype), paths, True, right=False)
             assert none is None
             np.testing.assert_array_equal(only, aggregate_wta(cost.astype(dtype), 4, p2.astype(dtype), paths, True)[0])
+
+    @pytest.mark.parametrize("dtype, align, lead", [(np.uint16, 64, 0), (np.uint16, 32, 1), (np.float32, 64, 3)])
+    def test_aligned_empty(self, dtype, align, lead):
+        for shape in ((3, 5, 7), (375, 40, 128)):
+            a = aligned_empty(shape, dtype, align, lead)
+            assert a.shape == shape and a.dtype == dtype and a.flags.c_contiguous
+            assert (a.ctypes.data + lead * a.itemsize) % align == 0
 
     def test_numba_equals_numpy_float32(self):
         rng = np.random.default_rng(3)
