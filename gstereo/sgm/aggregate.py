@@ -39,7 +39,7 @@ DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -
 def aligned_empty(shape, dtype, align: int = 64, lead: int = 0) -> np.ndarray:
     """``np.empty(shape, dtype)`` (C-contiguous) whose flat element ``lead`` starts an ``align``-byte
     boundary. NumPy puts large arrays 16 bytes past a page, so every other 32-byte SIMD access of
-    a (H, W, 128) uint16 volume straddles two cache lines; the sweeps' loads are their bottleneck."""
+    a (H, W, 128) uint16 volume would straddle two cache lines, which slows the sweeps."""
     dt = np.dtype(dtype)
     n = int(np.prod(shape))
     raw = np.empty(n + lead + align // dt.itemsize, dt)
@@ -144,6 +144,12 @@ def _path(B, src, dst, cost, co, D, P1, pm, jump, big):
     return m
 
 
+@njit(cache=True, inline="always")
+def _chain_sum(B, r0, r1, r2, r3, d, P1):
+    """A chain's sum at disparity slot ``d`` of its path rows, in the order r0 + r1 + r2 + r3."""
+    return _cast(B[r0 + d] + B[r1 + d] + B[r2 + d] + B[r3 + d], P1)
+
+
 @njit(cache=True, fastmath={"nnan", "ninf", "nsz", "arcp", "afn"})  # no reassociation: fixed float sums
 def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpixel, top, packed, B, M, idx, want_right):
     """Sweep rows ``i0 <= i < i1`` of one chain (row ``i`` from the top when ``forward``, else
@@ -217,17 +223,16 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
             if mode == STORE:
                 for k in range(D):
                     d = np.uint64(k) + one
-                    Sf[co + d - one] = _cast(Bf[r0 + d] + Bf[r1 + d] + Bf[r2 + d] + Bf[rh + d], P1)
+                    Sf[co + d - one] = _chain_sum(Bf, r0, r1, r2, rh, d, P1)
             elif mode == ADD:
                 for k in range(D):
                     d = np.uint64(k) + one
-                    Sf[co + d - one] = _cast(Sf[co + d - one] + _cast(Bf[r0 + d] + Bf[r1 + d] + Bf[r2 + d] + Bf[rh + d],
-                                                                      P1), P1)
+                    Sf[co + d - one] = _cast(Sf[co + d - one] + _chain_sum(Bf, r0, r1, r2, rh, d, P1), P1)
             elif packed:
                 kb = np.uint32(0xFFFFFFFF)
                 for k in range(D):
                     d = np.uint64(k) + one
-                    v = _cast(Sf[co + d - one] + _cast(Bf[r0 + d] + Bf[r1 + d] + Bf[r2 + d] + Bf[rh + d], P1), P1)
+                    v = _cast(Sf[co + d - one] + _chain_sum(Bf, r0, r1, r2, rh, d, P1), P1)
                     key = np.uint32((np.uint32(v) << np.uint32(16)) | idx[k])
                     keys[k] = key
                     kb = min(kb, key)
@@ -235,7 +240,7 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
             else:
                 for k in range(D):
                     d = np.uint64(k) + one
-                    s[k] = _cast(Sf[co + d - one] + _cast(Bf[r0 + d] + Bf[r1 + d] + Bf[r2 + d] + Bf[rh + d], P1), P1)
+                    s[k] = _cast(Sf[co + d - one] + _chain_sum(Bf, r0, r1, r2, rh, d, P1), P1)
                 left[y, x] = wta_pixel(s, x, W, best_q, arg_q, subpixel, not forward, want_right)
         if mode == WTA and want_right:
             for xr in range(W):
