@@ -11,6 +11,12 @@ to disk atomically. OpenCV MODE_SGBM (5 paths) and MODE_HH (8 paths) run on the 
 rounds (blockSize 5, disp12MaxDiff 1, no uniqueness / speckle filter, as ``bench_sgm.py``). Best of
 ``--repeat`` per side, numba warmed up first. Prints the stage table and the end-to-end ratios (issue 21's
 bar: end to end <= 1.0x MODE_SGBM on 2 cores).
+
+Then the memory floor of the two 8-path aggregations: the volume traffic their sweeps cannot avoid
+(``gstereo.sgm.aggregate._run``: per view, each of the two chains reads the cost volume once and the
+sum volume is written once and read back once), streamed on the same threads with no arithmetic, and the
+end-to-end time the pipeline would take with both aggregations at that floor (its other stages as
+measured; the right view's aggregation taken as its stage less the left census cost).
 """
 
 from __future__ import annotations
@@ -25,15 +31,54 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from numba import njit, prange
 
 from gstereo import metrics as M
 from gstereo.atomic import atomic_write_text
 from gstereo.errors import GStereoError
 from gstereo.evaluate import RunConfig, build_dataset, build_pipeline, make_hints
 from gstereo.sgm import sgm
+from gstereo.sgm.aggregate import aligned_empty
 
 KITTI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "kitti2015"
 STAGES = ("read", "hints", "modulate", "right_view", "census_cost", "aggregate_wta", "refine", "metrics", "record")
+
+
+@njit(parallel=True)
+def _stream(C, S, m, second):
+    """One of the sweeps' two calls, as volume traffic only: chain g (0 forward, 1 backward) stores its
+    partial sum over its first half of the rows (``S = C``), then reads ``C`` and ``S`` over the other half."""
+    H, W, D = C.shape
+    acc = np.zeros(2, np.uint16)
+    for g in prange(2):
+        lo, hi = (0, m) if (g == 0) != second else (m, H)
+        a = np.uint16(0xFFFF)
+        if second:
+            for y in range(lo, hi):
+                for x in range(W):
+                    for d in range(D):
+                        a = min(a, np.uint16(C[y, x, d] + S[y, x, d]))
+        else:
+            for y in range(lo, hi):
+                for x in range(W):
+                    for d in range(D):
+                        S[y, x, d] = C[y, x, d]
+        acc[g] = a
+    return acc
+
+
+def memory_floor(shape, repeat: int) -> float:
+    """Seconds (best of ``repeat``) to stream one view's aggregation volumes (cost and sum, uint16)."""
+    C, S = aligned_empty(shape, np.uint16), aligned_empty(shape, np.uint16)
+    C[...] = 1
+    m = (shape[0] + 1) // 2
+    best = np.inf
+    for _ in range(repeat + 1):  # the first call compiles
+        t = time.perf_counter()
+        _stream(C, S, m, False)
+        _stream(C, S, m, True)
+        best = min(best, time.perf_counter() - t)
+    return best
 
 
 def _opencv(mode: int, disp: int, block: int = 5):
@@ -103,6 +148,14 @@ def main(argv=None) -> None:
     print("gstereo stages: " + ", ".join(f"{st} {stages['gstereo (as `gstereo run`)'].get(st, 0.0):.3f}" for st in STAGES))
     print(f"ratio end to end / MODE_SGBM: {g / best['cv2 MODE_SGBM (5 paths)']:.2f} (bar: <= 1.00)")
     print(f"ratio end to end / MODE_HH:   {g / best['cv2 MODE_HH (8 paths)']:.2f}")
+    st = stages["gstereo (as `gstereo run`)"]
+    aggregation = st["aggregate_wta"] + st["right_view"] - st["census_cost"]
+    floor = 2 * memory_floor(s.left.shape[:2] + (a.disp,), a.repeat)
+    at_floor = g - aggregation + floor
+    print(f"memory floor of the two aggregations (their volumes streamed, no arithmetic): {floor:.3f} s "
+          f"(measured: {aggregation:.3f} s)")
+    print(f"end to end with both aggregations at that floor: {at_floor:.3f} s, "
+          f"{at_floor / best['cv2 MODE_SGBM (5 paths)']:.2f}x MODE_SGBM")
 
 
 if __name__ == "__main__":

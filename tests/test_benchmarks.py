@@ -63,7 +63,7 @@ def test_bench_psmnet_bad_input_is_one_line(args, message):
 
 def test_bench_sgm_pipeline_runs_what_the_cli_runs(shared_data):
     """The end-to-end SGM benchmark times every stage of a guided `gstereo run` on a real KITTI frame and the
-    two OpenCV modes in the same rounds; a missing data root is one line."""
+    two OpenCV modes in the same rounds, then the aggregations' memory floor; a missing data root is one line."""
     from tests.conftest import need
 
     script = BENCH / "bench_sgm_pipeline.py"
@@ -74,6 +74,9 @@ def test_bench_sgm_pipeline_runs_what_the_cli_runs(shared_data):
     for stage in ("read", "hints", "right_view", "census_cost", "aggregate_wta", "refine", "metrics", "record"):
         assert f"{stage} " in stages
     assert "ratio end to end / MODE_SGBM" in r.stdout and "right_view=own" in r.stdout
+    floor = next(line for line in r.stdout.splitlines() if line.startswith("memory floor of the two aggregations"))
+    assert 0 < float(floor.split(": ")[1].split(" s")[0])
+    assert "end to end with both aggregations at that floor" in r.stdout
     bad = subprocess.run([sys.executable, str(script), "--data-root", "/nonexistent"], capture_output=True, text=True,
                          timeout=300)
     assert bad.returncode != 0 and bad.stderr.strip().splitlines() == [bad.stderr.strip()]
