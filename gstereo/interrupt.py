@@ -51,6 +51,12 @@ def critical() -> Iterator[None]:
             raise KeyboardInterrupt
 
 
+def pending() -> bool:
+    """Whether an interrupt arrived inside the current :func:`critical` section (it is raised when the
+    outermost one ends)."""
+    return _PENDING
+
+
 def hold() -> bool:
     """From now on every interrupt is held, never raised (the command's work is over: its exit code
     and last lines are being written); True when one arrived while the work was ending."""

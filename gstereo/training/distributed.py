@@ -68,6 +68,11 @@ def barrier(info: DistInfo) -> None:
         dist.barrier()
 
 
+def any_rank(flag: bool, info: DistInfo) -> bool:
+    """Whether ``flag`` is true on any rank (a collective: every rank must call it)."""
+    return bool(all_reduce_mean(torch.tensor(float(flag)), info) > 0)
+
+
 def all_reduce_mean(x: torch.Tensor, info: DistInfo) -> torch.Tensor:
     """Mean of a tensor over ranks (identity when not distributed)."""
     if info.distributed:

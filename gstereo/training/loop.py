@@ -12,6 +12,7 @@ in the metrics); a whole epoch of them stops the run with an error. Scalars go t
 
 from __future__ import annotations
 
+import contextlib
 import math
 import random
 import time
@@ -367,8 +368,7 @@ class Trainer:
     def _time_up(self, t0: float) -> bool:
         if self.cfg.max_minutes is None:
             return False
-        up = torch.tensor(float(time.monotonic() - t0 >= 60.0 * self.cfg.max_minutes))
-        return bool(D.all_reduce_mean(up, self.info) > 0)
+        return D.any_rank(time.monotonic() - t0 >= 60.0 * self.cfg.max_minutes, self.info)
 
     def fit(self, on_step: Optional[StepFn] = None) -> Path:
         """Train until ``total_steps`` or the time cap; checkpoint on the way; return its path."""
@@ -382,8 +382,12 @@ class Trainer:
         bar = _Bar(self.info.is_main and self.cfg.progress, self.total_steps, self.step, self._title())
         log = ScalarLog(self.out, self.step) if self.info.is_main else None
         stopped, empty_run = False, 0  # empty_run: batches in a row without valid GT
+        # DDP: an interrupt (SIGTERM, SLURM's USR2) reaches each rank at its own moment; raised there, one rank
+        # would wait in a collective the others never enter. Held for the whole loop instead, and the ranks
+        # stop together at the first step boundary where any of them has one.
+        together = interrupt.critical() if self.info.distributed else contextlib.nullcontext()
         try:
-            with bar:
+            with bar, together:
                 while self.step < self.total_steps and not stopped:
                     self.sampler.set_position(self.epoch, self.pos * self.batch)
                     self.pairs.set_epoch(self.epoch)
@@ -400,6 +404,8 @@ class Trainer:
                                 self.step += 1
                                 if self.step <= FIRST_STEPS:
                                     self.first_losses.append(out[0])
+                        if self.info.distributed and D.any_rank(interrupt.pending(), self.info):
+                            raise KeyboardInterrupt
                         if out is None:
                             self.skipped += 1
                             empty_run += 1

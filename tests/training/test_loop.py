@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import os
 import socket
+import time
 from pathlib import Path
 
 import numpy as np
@@ -204,6 +206,52 @@ def test_feature_ddp_two_ranks_hold_identical_weights(tmp_path):
     st = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
     assert st["data"]["world_size"] == 2 and st["step"] == 2
     assert _same(st["state_dict"], w0)
+
+
+def _ddp_interrupted_worker(rank: int, world: int, port: int, out: str) -> None:
+    """Rank 1 alone gets an interrupt (a signal that reaches one rank first) during its third step."""
+    from gstereo import interrupt
+
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
+                      LOCAL_RANK=str(rank))
+    torch.set_num_threads(1)
+    t = Trainer(_cfg(Path(out), steps=8), model=TinyNet(), dataset=ShiftPairs())
+    step = t.train_step
+
+    def train_step(batch):
+        result = step(batch)
+        if rank == 1 and t.step == 2:  # inside the third step's critical section
+            interrupt.request()
+        return result
+
+    t.train_step = train_step
+    try:
+        try:
+            t.fit()
+            stopped = False
+        except KeyboardInterrupt:
+            stopped = True
+        (Path(out) / f"rank{rank}.json").write_text(json.dumps({"stopped": stopped, "step": t.step}))
+    finally:
+        import torch.distributed as dist
+
+        dist.destroy_process_group()
+
+
+def test_ddp_ranks_stop_together_when_one_is_interrupted(tmp_path):
+    """An interrupt that reaches one rank stops every rank at the same step boundary, checkpoint saved,
+    instead of leaving the others waiting in a collective."""
+    ctx = mp.spawn(_ddp_interrupted_worker, args=(2, _free_port(), str(tmp_path)), nprocs=2, join=False)
+    end = time.monotonic() + 120
+    while not ctx.join(timeout=max(0.0, end - time.monotonic())):
+        if time.monotonic() >= end:
+            for p in ctx.processes:
+                p.kill()
+            pytest.fail("the ranks did not finish within 120 s: one waits in a collective")
+    ranks = [json.loads((tmp_path / f"rank{r}.json").read_text()) for r in range(2)]
+    assert ranks == [{"stopped": True, "step": 3}] * 2
+    st = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    assert st["step"] == 3 and not st["finished"]
 
 
 class HolePairs(ShiftPairs):
