@@ -341,8 +341,7 @@ class Trainer:
         step) when no pixel of the batch has valid GT on any rank."""
         dev = self.info.device
         b = {k: v.to(dev, non_blocking=True) for k, v in batch.items()}
-        supervised = loss_mask(b["disp"], b["valid"], self.maxdisp).sum().to(torch.float64)
-        if float(D.all_reduce_mean(supervised, self.info)) == 0.0:
+        if not D.any_rank(bool(loss_mask(b["disp"], b["valid"], self.maxdisp).any()), self.info):
             return None
         kw = {}
         if self.cfg.guide == "train" and self.cfg.guidance == "vpp":  # hints are in the painted crops
