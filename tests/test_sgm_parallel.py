@@ -46,8 +46,9 @@ def _same(a, b):
         np.testing.assert_array_equal(x, y)
 
 
-# odd and even heights (the chains meet in the middle row), one and two rows
-SHAPES = [(9, 11, 7), (8, 13, 5), (1, 6, 4), (2, 9, 3)]
+# odd and even heights (the chains meet in the middle row), one and two rows; D below one vector
+# (the scalar tail alone), whole vectors of both dtypes (32), vectors plus a tail (37)
+SHAPES = [(9, 11, 7), (8, 13, 5), (1, 6, 4), (2, 9, 3), (4, 17, 32), (5, 23, 37)]
 
 
 @pytest.mark.parametrize("paths", [4, 8])

@@ -22,15 +22,15 @@ from __future__ import annotations
 from typing import Optional, Tuple
 
 import numpy as np
-from llvmlite import ir
 from numba import njit, prange
-from numba.core import cgutils, types
-from numba.extending import intrinsic, overload
+
+from numba.extending import overload
 from numba.np.numpy_support import as_dtype
 
 from ..errors import GStereoError
 from .modulate import rounding_mode
-from .wta import wta_pixel, wta_pixel_keys
+from .simd import ADD, KEYS, MINS, STORE, SUMS, chain_pixel, lanes
+from .wta import wta_pixel, wta_pixel_keys, wta_pixel_min
 
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
@@ -80,29 +80,6 @@ def _cast_impl(v, like):
     return lambda v, like: to(v)
 
 
-@intrinsic
-def _prefetch(typingctx, arr, i, j, k):
-    """Ask the CPU to fetch the cache line of ``arr[i, j, k]`` (3-D array) ahead of use; no effect
-    on results. The backward chain walks each row right to left, which the hardware prefetcher
-    of some CPUs (AMD Zen) does not follow (``benchmarks/bench_kernels.py`` times the sweeps)."""
-
-    def codegen(context, builder, sig, args):
-        aryty = sig.args[0]
-        ary = context.make_array(aryty)(context, builder, args[0])
-        ptr = cgutils.get_item_pointer2(
-            context, builder, ary.data, cgutils.unpack_tuple(builder, ary.shape),
-            cgutils.unpack_tuple(builder, ary.strides), aryty.layout, list(args[1:]), wraparound=False,
-        )
-        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
-        # the typed-pointer name; newer LLVMs upgrade it to their opaque-pointer one
-        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
-                                            "llvm.prefetch.p0i8")
-        builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])  # read, keep in all caches, data
-        return context.get_dummy_value()
-
-    return types.void(arr, i, j, k), codegen
-
-
 @njit(cache=True, parallel=True)
 def _p2_adaptive(gray, dirs, P1, P2, gamma, mode, out):
     """``mode`` as :func:`rounding_mode`; 2 computes in float32 and truncates before the floor."""
@@ -123,18 +100,16 @@ def _p2_adaptive(gray, dirs, P1, P2, gamma, mode, out):
                 out[r, y, x] = _cast(np.rint(v) if mode == 1 else v, ref)
 
 
-STORE, ADD, WTA = 0, 1, 2  # what a sweep does with its partial sum: write it, add it, add it + WTA
+WTA = SUMS  # a sweep writes its partial sum (STORE), adds it (ADD), or adds it and picks (WTA)
 
 
 @njit(cache=True, inline="always")
-def _path(B, src, dst, cost, co, D, P1, pm, jump, big):
-    """One path at one pixel: ``B[dst + 1 + d] = C(d) + min(L(d), L(d -+ 1) + P1, jump) - pm``
-    for d < D, with ``L = B[src + 1 + d]`` the predecessor's costs between two sentinels, ``C =
-    cost[co + d]``, ``jump = pm + P2`` and ``pm`` the predecessor's minimum; returns the new minimum.
-    Unsigned offsets into flat arrays: no wraparound code in the SIMD loop."""
-    m = big
+def _path_tail(B, src, dst, cost, co, d0, D, P1, pm, jump, m):
+    """One path at one pixel for ``d0 <= d < D`` (:func:`.simd.chain_pixel` did the ones
+    before): ``B[dst + 1 + d] = C(d) + min(L(d), L(d -+ 1) + P1, jump) - pm`` with ``L = B[src + 1 + d]``,
+    ``C = cost[co + d]``; returns ``min(m, those values)``."""
     one, two = np.uint64(1), np.uint64(2)
-    for i in range(D):
+    for i in range(d0, D):
         d = np.uint64(i)
         a = _cast(min(B[src + d], B[src + d + two]) + P1, P1)
         v = min(min(B[src + d + one], a), jump)
@@ -145,9 +120,11 @@ def _path(B, src, dst, cost, co, D, P1, pm, jump, big):
 
 
 @njit(cache=True, inline="always")
-def _chain_sum(B, r0, r1, r2, r3, d, P1):
-    """A chain's sum at disparity slot ``d`` of its path rows, in the order r0 + r1 + r2 + r3."""
-    return _cast(B[r0 + d] + B[r1 + d] + B[r2 + d] + B[r3 + d], P1)
+def _chain_sum(B, rows, ndir, d, P1):
+    """A chain's sum at disparity slot ``d`` of its path rows: v + diagonals + h (4 paths: v + h)."""
+    if ndir == 1:
+        return _cast(B[rows[0] + d] + B[rows[1] + d], P1)
+    return _cast(B[rows[0] + d] + B[rows[1] + d] + B[rows[2] + d] + B[rows[3] + d], P1)
 
 
 @njit(cache=True, fastmath={"nnan", "ninf", "nsz", "arcp", "afn"})  # no reassociation: fixed float sums
@@ -171,8 +148,10 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     are allocated here, not views of one shared array: a call passing an array updates its
     refcount atomically, and two threads updating the same count serialise on its cache line
     (``benchmarks/bench_kernels.py`` on two threads shows it). Elsewhere arrays are
-    indexed directly, with no helper calls or views in the pixel loop; each path is written
-    out (:func:`_path`), so the pixel loop computes no path index (1.3x faster than a loop over paths).
+    indexed directly, with no helper calls or views in the pixel loop. A pixel's paths and their
+    sum are one pass of :func:`.simd.chain_pixel` over the whole vectors of disparities (the cost
+    loaded once for all paths, the new costs summed in registers), the rest :func:`_path_tail`
+    and the scalar sum after it.
     """
     H, W, D = cost.shape
     K = ndir + 1
@@ -180,68 +159,77 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     C, Sf, Bf = cost.reshape(-1), S.reshape(-1), B.reshape(-1)
     base, hdir, step = (2, 0, 1) if forward else (5, 1, -1)
     one = np.uint64(1)
-    zero_row = np.uint64(0)  # column 0 of parity 0, path 0: always zeros
     s, keys = np.empty(D, cost.dtype), np.empty(D, np.uint32)
     best_q, arg_q, key_q = np.empty(W, cost.dtype), np.zeros(W, np.int32), np.empty(W, np.uint32)
+    nv = D // lanes(Bf)
+    d0 = nv * lanes(Bf)
     for i in range(i0, i1):
         y = i if forward else H - 1 - i
         cur, prv = i % 2, (i + 1) % 2
         if mode == WTA:
             best_q[:] = top
             key_q[:] = 0xFFFFFFFF
+        ph = M[cur, ndir, 0 if forward else W + 1]  # the horizontal predecessor's minimum, carried along the row
         for t in range(W):
             x = t if forward else W - 1 - t
-            xn = min(max(x + 4 * step, 0), W - 1)  # 4 pixels ahead
-            for q in range(0, D, 32):  # 64-byte lines of uint16 (every other one for float32: enough)
-                _prefetch(cost, y, xn, q)
-                _prefetch(S, y, xn, q)
+            ahead = np.uint64((y * W + min(max(x + 4 * step, 0), W - 1)) * D)  # 4 pixels on
             c = x + 1
             co = np.uint64((y * W + x) * D)
-            # the paths from the previous row, then the horizontal one (its predecessor: this row)
+            # the paths from the previous row, then the horizontal one (its predecessor: this row),
+            # and their sum in the order v + diagonals + h (with 4 paths: v + h)
             r0 = np.uint64((cur * K * Wp + c) * Dp)
-            pm = M[prv, 0, c]
-            M[cur, 0, c] = _path(Bf, np.uint64((prv * K * Wp + c) * Dp), r0, C, co, D, P1, pm,
-                                 _cast(pm + p2[base, y, x], P1), big)
-            r1, r2 = zero_row, zero_row
+            rh = np.uint64(((cur * K + ndir) * Wp + c) * Dp)
+            s0 = np.uint64((prv * K * Wp + c) * Dp)
+            sh = np.uint64(((cur * K + ndir) * Wp + c - step) * Dp)
+            p0 = M[prv, 0, c]
+            j0, jh = _cast(p0 + p2[base, y, x], P1), _cast(ph + p2[hdir, y, x], P1)
             if ndir == 3:
                 r1 = np.uint64(((cur * K + 1) * Wp + c) * Dp)
-                pm = M[prv, 1, c - 1]
-                M[cur, 1, c] = _path(Bf, np.uint64(((prv * K + 1) * Wp + c - 1) * Dp), r1, C, co, D, P1, pm,
-                                     _cast(pm + p2[base + 1, y, x], P1), big)
                 r2 = np.uint64(((cur * K + 2) * Wp + c) * Dp)
-                pm = M[prv, 2, c + 1]
-                M[cur, 2, c] = _path(Bf, np.uint64(((prv * K + 2) * Wp + c + 1) * Dp), r2, C, co, D, P1, pm,
-                                     _cast(pm + p2[base + 2, y, x], P1), big)
-            rh = np.uint64(((cur * K + ndir) * Wp + c) * Dp)
-            pm = M[cur, ndir, c - step]
-            M[cur, ndir, c] = _path(Bf, np.uint64(((cur * K + ndir) * Wp + c - step) * Dp), rh, C, co, D, P1, pm,
-                                    _cast(pm + p2[hdir, y, x], P1), big)
-            # this chain's sum, in the order v + diagonals + h (float: A + B is the same either way);
-            # with 4 paths: v + h + 0 + 0
-            if ndir == 1:
-                r1, rh = rh, zero_row
-            if mode == STORE:
-                for k in range(D):
-                    d = np.uint64(k) + one
-                    Sf[co + d - one] = _chain_sum(Bf, r0, r1, r2, rh, d, P1)
-            elif mode == ADD:
-                for k in range(D):
-                    d = np.uint64(k) + one
-                    Sf[co + d - one] = _cast(Sf[co + d - one] + _chain_sum(Bf, r0, r1, r2, rh, d, P1), P1)
-            elif packed:
-                kb = np.uint32(0xFFFFFFFF)
-                for k in range(D):
-                    d = np.uint64(k) + one
-                    v = _cast(Sf[co + d - one] + _chain_sum(Bf, r0, r1, r2, rh, d, P1), P1)
+                s1 = np.uint64(((prv * K + 1) * Wp + c - 1) * Dp)
+                s2 = np.uint64(((prv * K + 2) * Wp + c + 1) * Dp)
+                p1, p2_ = M[prv, 1, c - 1], M[prv, 2, c + 1]
+                j1, j2 = _cast(p1 + p2[base + 1, y, x], P1), _cast(p2_ + p2[base + 2, y, x], P1)
+                srcs, dsts, pms, jumps = (s0, s1, s2, sh), (r0, r1, r2, rh), (p0, p1, p2_, ph), (j0, j1, j2, jh)
+            else:
+                srcs, dsts, pms, jumps = (s0, sh, s0, s0), (r0, rh, r0, r0), (p0, ph, p0, p0), (j0, jh, j0, j0)
+            what = mode if mode != WTA or not packed else (KEYS if want_right else MINS)
+            m0, m1, m2, m3, kb = chain_pixel(Bf, srcs, dsts, C, co, pms, jumps, P1, big, Sf, keys, s, idx, ndir + 1,
+                                             what, nv, ahead)
+            if d0 < D:  # the disparities past the last whole vector
+                m0 = _path_tail(Bf, srcs[0], dsts[0], C, co, d0, D, P1, pms[0], jumps[0], m0)
+                m1 = _path_tail(Bf, srcs[1], dsts[1], C, co, d0, D, P1, pms[1], jumps[1], m1)
+                if ndir == 3:
+                    m2 = _path_tail(Bf, srcs[2], dsts[2], C, co, d0, D, P1, pms[2], jumps[2], m2)
+                    m3 = _path_tail(Bf, srcs[3], dsts[3], C, co, d0, D, P1, pms[3], jumps[3], m3)
+            M[cur, 0, c] = m0
+            if ndir == 3:
+                M[cur, 1, c], M[cur, 2, c] = m1, m2
+            ph = m3 if ndir == 3 else m1
+            for k in range(d0, D):
+                d = np.uint64(k) + one
+                v = _chain_sum(Bf, dsts, ndir, d, P1)
+                if mode == STORE:
+                    Sf[co + d - one] = v
+                    continue
+                v = _cast(Sf[co + d - one] + v, P1)
+                if mode == ADD:
+                    Sf[co + d - one] = v
+                elif packed and want_right:
                     key = np.uint32((np.uint32(v) << np.uint32(16)) | idx[k])
                     keys[k] = key
                     kb = min(kb, key)
-                left[y, x] = wta_pixel_keys(keys, kb, x, W, key_q, subpixel, want_right)
-            else:
-                for k in range(D):
-                    d = np.uint64(k) + one
-                    s[k] = _cast(Sf[co + d - one] + _chain_sum(Bf, r0, r1, r2, rh, d, P1), P1)
-                left[y, x] = wta_pixel(s, x, W, best_q, arg_q, subpixel, not forward, want_right)
+                else:
+                    s[k] = v
+                    if packed and np.uint32(v) < kb >> np.uint32(16):  # MINS: a lower sum, so a larger d
+                        kb = np.uint32((np.uint32(v) << np.uint32(16)) | np.uint32(k))
+            if mode == WTA:
+                if packed and not want_right:
+                    left[y, x] = wta_pixel_min(s, kb, subpixel)
+                elif packed:
+                    left[y, x] = wta_pixel_keys(keys, kb, x, W, key_q, subpixel, want_right)
+                else:
+                    left[y, x] = wta_pixel(s, x, W, best_q, arg_q, subpixel, not forward, want_right)
         if mode == WTA and want_right:
             for xr in range(W):
                 right[y, xr] = (key_q[W - 1 - xr] & 0xFFFF) if packed else arg_q[W - 1 - xr]

@@ -66,12 +66,32 @@ def wta_pixel_keys(k, b, x, W, key_q, subpixel, right=True):
     for d in range(min(D, x + 1) if right else 0):
         q = np.uint64(base + d)  # unsigned: no wraparound code, contiguous SIMD access
         key_q[q] = min(key_q[q], k[d])
-    f = np.float32(bd)
     if subpixel and 0 < bd < D - 1:
-        a, c = np.float32(k[bd - 1] >> np.uint32(16)), np.float32(k[bd + 1] >> np.uint32(16))
-        den = a - 2 * np.float32(b >> np.uint32(16)) + c
-        if den > 0:
-            f += (a - c) / (2 * den)
+        return _vertex(bd, np.float32(k[bd - 1] >> np.uint32(16)), np.float32(b >> np.uint32(16)),
+                       np.float32(k[bd + 1] >> np.uint32(16)))
+    return np.float32(bd)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def wta_pixel_min(s, b, subpixel):
+    """:func:`wta_pixel` without the right view, for uint16 sums ``s`` (D,) whose winner the caller
+    found as it wrote them: ``b = s[bd] << 16 | bd`` (uint32), the lowest cost and its smallest d.
+    Same result."""
+    D = s.shape[0]
+    bd = np.int64(b & np.uint32(0xFFFF))
+    if subpixel and 0 < bd < D - 1:
+        return _vertex(bd, np.float32(s[bd - 1]), np.float32(b >> np.uint32(16)), np.float32(s[bd + 1]))
+    return np.float32(bd)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _vertex(bd, a, m, c):
+    """Disparity ``bd`` moved to the vertex of the parabola through the costs ``a, m, c`` (float32)
+    at ``bd - 1, bd, bd + 1`` when it opens upwards (float32 px)."""
+    f = np.float32(bd)
+    den = a - 2 * m + c
+    if den > 0:
+        f += (a - c) / (2 * den)
     return f
 
 

@@ -1,0 +1,228 @@
+"""The SGM sweeps' per-pixel work as one explicit 256-bit vector loop (a numba intrinsic
+emitting LLVM vector IR).
+
+Left to numba's loop vectoriser, each path at each pixel was its own loop over the D
+disparities, with runtime alias checks and spilled addresses, and the chain's sum a fifth
+loop reading back what the four had just stored. :func:`chain_pixel` does a chain's paths and
+their sum in one pass over ``n`` vectors of ``lanes`` disparities (16 uint16, 8 float32), loading
+the cost once for all paths, with no checks: the caller passes ranges that do not overlap and
+handles the disparities past ``n * lanes`` itself. Element-wise the arithmetic is the scalar
+code's in the same order (uint16 wraps; float32 adds without reassociation), so results are
+bit-identical to it.
+
+Arrays are 1-D C-contiguous; offsets are element indices. Numba's cache of the sweeps
+(``aggregate._sweep``) is keyed on aggregate.py alone: touch it after editing this file.
+"""
+
+from __future__ import annotations
+
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic, overload
+
+VECTOR_BYTES = 32  # AVX2; LLVM splits the vectors on machines with narrower ones
+LANES = {types.uint16: 16, types.float32: 8}
+STORE, ADD, SUMS, KEYS, MINS = 0, 1, 2, 3, 4  # what chain_pixel does with the chain's sum (see there)
+_I32, _I64 = ir.IntType(32), ir.IntType(64)
+
+
+def lanes(a):
+    """Lanes of one vector of ``a``'s dtype (callable in numba code)."""
+    return VECTOR_BYTES // a.itemsize
+
+
+@overload(lanes, inline="always")
+def _lanes_impl(a):
+    n = LANES[a.dtype]
+    return lambda a: n
+
+
+def _splat(builder, vt, x):
+    v = builder.insert_element(ir.Constant(vt, ir.Undefined), x, _I32(0))
+    return builder.shuffle_vector(v, ir.Constant(vt, ir.Undefined), ir.Constant(ir.VectorType(_I32, vt.count), [0] * vt.count))
+
+
+def _min(builder, dtype, a, b):
+    lt = builder.fcmp_ordered("<", a, b) if isinstance(dtype, types.Float) else builder.icmp_unsigned("<", a, b)
+    return builder.select(lt, a, b)
+
+
+def _add(builder, dtype, a, b):
+    return builder.fadd(a, b) if isinstance(dtype, types.Float) else builder.add(a, b)
+
+
+def _reduce_min(builder, dtype, v):
+    """The smallest lane of vector ``v`` (integers: LLVM's reduction, x86 ``phminposuw`` for uint16)."""
+    if not isinstance(dtype, types.Float):
+        name = f"llvm.vector.reduce.umin.v{v.type.count}i{dtype.bitwidth}"
+        return builder.call(cgutils.get_or_insert_function(builder.module, ir.FunctionType(v.type.element, [v.type]), name), [v])
+    n = v.type.count
+    while n > 1:
+        n //= 2
+        mask = ir.Constant(ir.VectorType(_I32, v.type.count), [n + i if i < n else i for i in range(v.type.count)])
+        v = _min(builder, dtype, v, builder.shuffle_vector(v, ir.Constant(v.type, ir.Undefined), mask))
+    return builder.extract_element(v, _I32(0))
+
+
+def _prefetch(builder, ptr):
+    """Ask the CPU to fetch the cache line at ``ptr`` ahead of use (read, kept in all caches)."""
+    i8p = ir.IntType(8).as_pointer()
+    # the typed-pointer name; newer LLVMs upgrade it to their opaque-pointer one
+    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, _I32, _I32, _I32]),
+                                        "llvm.prefetch.p0i8")
+    builder.call(fn, [builder.bitcast(ptr, i8p), _I32(0), _I32(3), _I32(1)])
+
+
+class _Vectors:
+    """Unaligned vectors of ``lanes`` elements in the intrinsic's array arguments, by position."""
+
+    def __init__(self, context, builder, sig, args, lanes):
+        self.builder = builder
+        self._arrays = {i: (context.make_array(t)(context, builder, v).data, ir.VectorType(context.get_value_type(t.dtype), lanes),
+                            t.dtype.bitwidth // 8)
+                        for i, (t, v) in enumerate(zip(sig.args, args)) if isinstance(t, types.Array)}
+
+    def _ptr(self, arg, offset):
+        data, vt, size = self._arrays[arg]
+        return self.builder.bitcast(self.builder.gep(data, [offset]), vt.as_pointer()), size
+
+    def prefetch(self, arg, offset):
+        _prefetch(self.builder, self._ptr(arg, offset)[0])
+
+    def load(self, arg, offset):
+        p, size = self._ptr(arg, offset)
+        return self.builder.load(p, align=size)
+
+    def store(self, value, arg, offset):
+        p, size = self._ptr(arg, offset)
+        self.builder.store(value, p, align=size)
+
+
+def _first(builder, a, arg, count, lanes, value):
+    """The smallest index (i64) of an element equal to ``value`` (a vector of one value) in the
+    first ``count`` vectors of array argument ``arg``; 0 if none."""
+    found = cgutils.alloca_once_value(builder, _I64(0))
+    j = cgutils.alloca_once_value(builder, _I64(0))
+    head, body, nxt, hit, out = (builder.append_basic_block(f"first.{n}") for n in ("head", "body", "next", "hit", "out"))
+    builder.branch(head)
+    builder.position_at_end(head)
+    builder.cbranch(builder.icmp_unsigned("<", builder.load(j), count), body, out)
+    builder.position_at_end(body)
+    off = builder.mul(builder.load(j), _I64(lanes))
+    bits = builder.bitcast(builder.icmp_unsigned("==", a.load(arg, off), value), ir.IntType(lanes))
+    builder.cbranch(builder.icmp_unsigned("!=", bits, ir.IntType(lanes)(0)), hit, nxt)
+    builder.position_at_end(nxt)
+    builder.store(builder.add(builder.load(j), _I64(1)), j)
+    builder.branch(head)
+    builder.position_at_end(hit)
+    cttz = cgutils.get_or_insert_function(builder.module, ir.FunctionType(bits.type, [bits.type, ir.IntType(1)]),
+                                          f"llvm.cttz.i{lanes}")
+    builder.store(builder.add(off, builder.zext(builder.call(cttz, [bits, ir.IntType(1)(1)]), _I64)), found)
+    builder.branch(out)
+    builder.position_at_end(out)
+    return builder.load(found)
+
+
+@intrinsic
+def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, sums, idx, npaths, mode, n, ahead):
+    """One chain of paths at one pixel, over the first ``n * lanes`` disparities, in one pass.
+
+    Path ``p < npaths`` (2 or 4; ``src``, ``dst``, ``pm``, ``jump``: 4-tuples): ``L_p(d) =
+    B[dst[p] + 1 + d] = (C(d) + min(B[src[p] + 1 + d], min(B[src[p] + d], B[src[p] + 2 + d]) + P1,
+    jump[p])) - pm[p]`` with ``C(d) = cost[co + d]``; the chain's sum ``T = ((L_0 + L_1) + L_2) + L_3``
+    (2 paths: ``L_0 + L_1``), then by ``mode``: STORE ``S[co + d] = T``; ADD ``S[co + d] += T``; SUMS
+    ``sums[d] = S[co + d] + T``; KEYS (uint16) ``keys[d] = (S[co + d] + T) << 16 | idx[d]`` (uint32);
+    MINS (uint16) as SUMS, and finds the lowest sum and its smallest d.
+    ``B``, ``cost``, ``S``, ``sums`` of one dtype (uint16 or float32). ``cost`` and ``S`` at offset
+    ``ahead`` (a pixel further on) are prefetched.
+
+    Returns ``(m_0, m_1, m_2, m_3, kb)``: each path's minimum over these disparities and ``big``
+    (``big`` for p >= npaths), and the smallest key (KEYS) or ``lowest sum << 16 | its d`` (MINS,
+    ``0xFFFF << 16`` when n = 0); 0xFFFFFFFF in the other modes.
+    """
+    dt = B.dtype
+    if dt not in LANES or cost.dtype != dt or S.dtype != dt:
+        return None
+    retty = types.Tuple((dt, dt, dt, dt, types.uint32))
+    # the modes this dtype can take: KEYS needs uint16 sums, SUMS a buffer of the sums' dtype
+    modes = [STORE, ADD] + ([SUMS] if sums.dtype == dt else []) + (
+        [KEYS] if dt == types.uint16 and keys.dtype == idx.dtype == types.uint32 else []) + (
+        [MINS] if dt == types.uint16 and sums.dtype == dt else [])
+
+    def codegen(context, builder, sig, args):
+        ty = sig.args
+        lanes = LANES[dt]
+        a = _Vectors(context, builder, sig, args, lanes)
+        vt, kt = ir.VectorType(context.get_value_type(dt), lanes), ir.VectorType(_I32, lanes)
+
+        def offsets(i):
+            return [context.cast(builder, v, ty[i].dtype, types.intp) for v in cgutils.unpack_tuple(builder, args[i])]
+
+        def splats(i):
+            return [_splat(builder, vt, context.cast(builder, v, ty[i].dtype, dt)) for v in cgutils.unpack_tuple(builder, args[i])]
+
+        def scalar(i, to=types.intp):
+            return context.cast(builder, args[i], ty[i], to)
+
+        srcs, dsts, pms, jumps = offsets(1), offsets(2), splats(5), splats(6)
+        co, npv, mdv, count, ahead = scalar(4), scalar(13), scalar(14), scalar(15), scalar(16)
+        # the cost and sum of a pixel further on the chain's way, a 64-byte line every 64 bytes (the
+        # backward chain walks each row right to left, which the hardware prefetcher of some CPUs,
+        # AMD Zen, does not follow)
+        per_line = max(1, 64 // VECTOR_BYTES)
+        with cgutils.for_range(builder, builder.udiv(builder.add(count, _I64(per_line - 1)), _I64(per_line))) as loop:
+            at = builder.add(ahead, builder.mul(loop.index, _I64(per_line * LANES[dt])))
+            a.prefetch(3, at)
+            a.prefetch(9, at)
+        p1, bg = (_splat(builder, vt, scalar(i, dt)) for i in (7, 8))
+        sixteen = _splat(builder, kt, _I32(16))
+        accs = [cgutils.alloca_once_value(builder, bg) for _ in range(4)]
+        kacc = cgutils.alloca_once_value(builder, ir.Constant(kt, [0xFFFFFFFF] * lanes))
+        vacc = cgutils.alloca_once_value(builder, ir.Constant(vt, [ir.Undefined] * lanes) if dt == types.float32
+                                         else ir.Constant(vt, [(1 << dt.bitwidth) - 1] * lanes))
+        kres = cgutils.alloca_once_value(builder, _I32(0xFFFFFFFF))
+        done = builder.append_basic_block("chain_pixel.done")
+        switch = builder.switch(builder.add(builder.mul(npv, _I64(4)), mdv), done)  # one variant per paths and mode
+        for paths in (2, 4):
+            for md in modes:
+                block = builder.append_basic_block(f"chain_pixel.{paths}.{md}")
+                switch.add_case(_I64(paths * 4 + md), block)
+                builder.position_at_end(block)
+                with cgutils.for_range(builder, count) as loop:
+                    off = builder.mul(loop.index, _I64(lanes))
+                    cv = a.load(3, builder.add(co, off))
+                    t = None
+                    for p in range(paths):
+                        s = builder.add(srcs[p], off)
+                        lo, mid, hi = (a.load(0, builder.add(s, _I64(j))) for j in range(3))
+                        step = _add(builder, dt, _min(builder, dt, lo, hi), p1)
+                        v = _min(builder, dt, _min(builder, dt, mid, step), jumps[p])
+                        L = builder.fsub(builder.fadd(cv, v), pms[p]) if dt == types.float32 else builder.sub(builder.add(cv, v), pms[p])
+                        a.store(L, 0, builder.add(builder.add(dsts[p], off), _I64(1)))
+                        builder.store(_min(builder, dt, builder.load(accs[p]), L), accs[p])
+                        t = L if t is None else _add(builder, dt, t, L)
+                    at = builder.add(co, off)
+                    if md != STORE:
+                        t = _add(builder, dt, a.load(9, at), t)
+                    if md in (STORE, ADD):
+                        a.store(t, 9, at)
+                    elif md in (SUMS, MINS):
+                        a.store(t, 11, off)
+                        if md == MINS:
+                            builder.store(_min(builder, dt, builder.load(vacc), t), vacc)
+                    else:
+                        key = builder.or_(builder.shl(builder.zext(t, kt), sixteen), a.load(12, off))
+                        a.store(key, 10, off)
+                        builder.store(_min(builder, types.uint32, builder.load(kacc), key), kacc)
+                if md == KEYS:
+                    builder.store(_reduce_min(builder, types.uint32, builder.load(kacc)), kres)
+                elif md == MINS:
+                    b = _reduce_min(builder, dt, builder.load(vacc))
+                    d = _first(builder, a, 11, count, lanes, _splat(builder, vt, b))
+                    builder.store(builder.or_(builder.shl(builder.zext(b, _I32), _I32(16)), builder.trunc(d, _I32)), kres)
+                builder.branch(done)
+        builder.position_at_end(done)
+        out = [_reduce_min(builder, dt, builder.load(acc)) for acc in accs]
+        return context.make_tuple(builder, retty, out + [builder.load(kres)])
+
+    return retty(B, src, dst, cost, co, pm, jump, P1, big, S, keys, sums, idx, npaths, mode, n, ahead), codegen
