@@ -13,7 +13,7 @@ from gstereo.guidance import modulation_weight
 from gstereo.io import read_image, read_kitti_png, read_middlebury_calib, read_pfm
 from gstereo.sgm import (
     SGMParams, aggregate, aggregate_numpy, aggregate_wta, census_transform, fill_invalid, hamming_cost,
-    lr_check, modulate_cost, p2_maps, sgm, sgm_from_cost, winner_takes_all,
+    lr_check, modulate_cost, modulation_plan, p2_maps, sgm, sgm_from_cost, winner_takes_all,
 )
 from gstereo.sgm.aggregate import aligned_empty
 from tests.conftest import need
@@ -87,12 +87,28 @@ class TestHamming:
         # x - d < 0 repeats the cost of the largest visible disparity (right column 0)
         assert (cost[1, 2, 3:] == cost[1, 2, 2]).all()
 
+    def test_feature_uint8_volume_equals_uint16(self):
+        # one byte a cost where they fit (sgm's default: 24 bits x k = 10), guided rows included
+        rng = np.random.default_rng(2)
+        cl, cr = (rng.integers(0, 2**24, (6, 30), dtype=np.uint64) for _ in range(2))
+        hints = rng.uniform(0, 12, (6, 30)).astype(np.float32)
+        plan = modulation_plan(hints, rng.random((6, 30)) < 0.3, 10.0, 1.0)
+        for modulation, invalid in ((None, None), (plan, 12)):
+            wide = hamming_cost(cl, cr, 17, None, modulation, invalid, 1)
+            narrow = hamming_cost(cl, cr, 17, np.empty((6, 30, 17), np.uint8), modulation, invalid, 1)
+            assert narrow.dtype == np.uint8 and wide.max() <= 240
+            np.testing.assert_array_equal(narrow, wide)
+
     def test_exception(self):
         c = np.zeros((3, 4), np.uint64)
         with pytest.raises(GStereoError):
             hamming_cost(c, np.zeros((3, 5), np.uint64), 4)
         with pytest.raises(GStereoError):
             hamming_cost(c, c, 1)
+        with pytest.raises(GStereoError, match="does not fit"):
+            hamming_cost(c, c, 3, np.empty((3, 4, 3), np.uint8), invalid_cost=300)
+        with pytest.raises(GStereoError, match="uint16 or uint8"):
+            hamming_cost(c, c, 3, np.empty((3, 4, 3), np.int32))
 
 
 class TestAggregate:
@@ -117,6 +133,21 @@ class TestAggregate:
             only, none = aggregate_wta(cost.astype(dtype), 4, p2.astype(dtype), paths, True, right=False)
             assert none is None
             np.testing.assert_array_equal(only, aggregate_wta(cost.astype(dtype), 4, p2.astype(dtype), paths, True)[0])
+
+    @pytest.mark.parametrize("paths", [4, 8])
+    def test_uint8_cost_equals_uint16(self, paths):
+        # uint8 costs aggregate in uint16, as the same costs in uint16 do (D = 37: vectors and a tail)
+        rng = np.random.default_rng(20 + paths)
+        cost = rng.integers(0, 60, (7, 26, 37)).astype(np.uint16)
+        p2 = p2_maps(rng.integers(0, 256, (7, 26)).astype(np.uint8), cost.shape[:2], 5, 40, 0.7, np.uint16)
+        narrow = cost.astype(np.uint8)
+        assert aggregate(narrow, 5, p2, paths).dtype == np.uint16
+        np.testing.assert_array_equal(aggregate(narrow, 5, p2, paths), aggregate_numpy(cost, 5, p2, paths))
+        for right in (True, False):
+            for a, b in zip(aggregate_wta(narrow, 5, p2, paths, right=right), aggregate_wta(cost, 5, p2, paths, right=right)):
+                assert (a is None and b is None) or np.array_equal(a, b)
+        with pytest.raises(GStereoError, match="uint16"):
+            aggregate(narrow, 5, p2.astype(np.uint8), paths)
 
     @pytest.mark.parametrize("dtype, align, lead", [(np.uint16, 64, 0), (np.uint16, 32, 1), (np.float32, 64, 3)])
     def test_aligned_empty(self, dtype, align, lead):

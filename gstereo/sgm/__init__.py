@@ -36,7 +36,9 @@ import numpy as np
 from ..errors import GStereoError
 from ..hints import check_hints
 from ..warp import hints_to_right
-from .aggregate import _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, aligned_empty, p2_maps
+from .aggregate import (
+    _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, aligned_empty, p2_maps, sum_dtype,
+)
 from .census import BORDERS, census_transform
 from .cost import hamming_cost
 from .modulate import ROUNDINGS, Modulation, modulate_cost, modulation_plan, right_view_plan
@@ -202,15 +204,16 @@ def to_gray(img: np.ndarray) -> np.ndarray:
 
 
 def _volume(cost: np.ndarray, params: SGMParams, cost_max: Optional[float]) -> Tuple[np.ndarray, Optional[float]]:
-    """(volume, its max): uint16 when integer costs and penalties cannot overflow a uint16 sum
-    of paths (integer penalties), else float32 (max None)."""
+    """(volume, its max): uint8 or uint16 (uint8 kept as it is, other integers as uint16) when
+    integer costs and penalties cannot overflow a uint16 sum of paths (integer penalties), else
+    float32 (max None)."""
     if np.issubdtype(cost.dtype, np.integer):
         if np.issubdtype(cost.dtype, np.signedinteger) and int(cost.min()) < 0:
             raise GStereoError(f"integer costs must be >= 0, got min {int(cost.min())}")
         hi = float(cost.max()) if cost_max is None else float(cost_max)
         ints = float(params.P1).is_integer() and float(params.P2).is_integer()
         if ints and _fits_uint16(hi, params.P1, params.P2, params.paths):
-            return cost.astype(np.uint16, copy=False), hi
+            return cost.astype(np.uint8 if cost.dtype == np.uint8 else np.uint16, copy=False), hi
     return cost.astype(np.float32, copy=False), None
 
 
@@ -222,14 +225,15 @@ def _disparities(
     vol, vmax = _volume(cost, params, cost_max)
     vol = np.ascontiguousarray(vol)
     floor = params.P1 if params.p2_min is None else params.p2_min
-    p2 = p2_maps(gray if params.adaptive_p2 else None, vol.shape[:2], floor, params.P2, params.p2_gamma, vol.dtype,
+    sums = sum_dtype(vol.dtype)
+    p2 = p2_maps(gray if params.adaptive_p2 else None, vol.shape[:2], floor, params.P2, params.p2_gamma, sums,
                  params.p2_rounding)
-    A = _buffer("sum_a", vol.shape, vol.dtype)
+    A = _buffer("sum_a", vol.shape, sums)
     if params.subpixel_fit == "parabola" and params.uniqueness >= 1 and not (params.wta_visible or params.wta_drop_zero):
         # The WTA fused into the path sweeps (the two path chains run on two threads; one volume
         # less to write and read back); the general WTA below serves the other sub-pixel fits.
         return aggregate_wta(vol, params.P1, p2, params.paths, params.subpixel, vmax, A, right)
-    A, B = aggregate_halves(vol, params.P1, p2, params.paths, vmax, (A, _buffer("sum_b", vol.shape, vol.dtype)))
+    A, B = aggregate_halves(vol, params.P1, p2, params.paths, vmax, (A, _buffer("sum_b", vol.shape, sums)))
     return winner_takes_all(A, params.subpixel, B, params.subpixel_fit, params.uniqueness, params.wta_visible,
                             params.wta_drop_zero)
 
@@ -402,8 +406,11 @@ def sgm(
     params = params or SGMParams()
     t0 = time.perf_counter()
     H, W = left.shape[:2]
-    buf = _buffer("cost", (H, W, int(max_disp)), np.uint16) if 2 <= int(max_disp) <= W else None
     guided = hints is not None and hint_mask is not None and bool(hint_mask.any())
+    bound = np.ceil(_cost_bound(params) * (max(1.0, float(k)) if guided else 1.0))  # times <= k where guided
+    # both views' volume, one byte a cost where every cost fits (the default census and k: 24 x 10)
+    buf = (_buffer("cost", (H, W, int(max_disp)), np.uint8 if bound <= 255 else np.uint16)
+           if 2 <= int(max_disp) <= W else None)
     if guided:
         check_hints(hints, hint_mask, (H, W))
         hint_mask = hint_mask.astype(bool, copy=False)
@@ -421,8 +428,7 @@ def sgm(
     if penalty_images is not None:
         gray = to_gray(penalty_images[0])
     t2 = time.perf_counter()
-    bound = _cost_bound(params) * (max(1.0, float(k)) if guided else 1.0)  # times <= k where guided
-    out = sgm_from_cost(cost, params, gray, timings, np.ceil(bound), disp_r, g, m)
+    out = sgm_from_cost(cost, params, gray, timings, bound, disp_r, g, m)
     if timings is not None:
         timings.update(modulate=tp - t0, right_view=t1 - tp, census_cost=t2 - t1)
     return out

@@ -159,8 +159,8 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     C, Sf, Bf = cost.reshape(-1), S.reshape(-1), B.reshape(-1)
     base, hdir, step = (2, 0, 1) if forward else (5, 1, -1)
     one = np.uint64(1)
-    s, keys = np.empty(D, cost.dtype), np.empty(D, np.uint32)
-    best_q, arg_q, key_q = np.empty(W, cost.dtype), np.zeros(W, np.int32), np.empty(W, np.uint32)
+    s, keys = np.empty(D, S.dtype), np.empty(D, np.uint32)
+    best_q, arg_q, key_q = np.empty(W, S.dtype), np.zeros(W, np.int32), np.empty(W, np.uint32)
     nv = D // lanes(Bf)
     d0 = nv * lanes(Bf)
     for i in range(i0, i1):
@@ -246,13 +246,19 @@ def _chains(cost, P1, p2, ndir, big, rows, mode, S_fw, S_bw, left, right, subpix
                left, right, subpixel, top, packed, B[g], M[g], idx, want_right)
 
 
+def sum_dtype(cost_dtype) -> np.dtype:
+    """The dtype of the path costs and sums of a cost volume: uint16 for uint8 and uint16
+    costs, float32 for float32 ones (P1 and the P2 maps are given in it)."""
+    return np.dtype(np.uint16 if np.dtype(cost_dtype) == np.uint8 else cost_dtype)
+
+
 def _check(cost: np.ndarray, P1, p2: np.ndarray, paths: int) -> None:
     if cost.ndim != 3 or cost.shape[2] < 2:
         raise GStereoError(f"cost must be (H, W, D) with D >= 2, got {cost.shape}")
-    if cost.dtype not in (np.uint16, np.float32):
-        raise GStereoError(f"cost must be uint16 or float32, got {cost.dtype}")
-    if p2.shape != (8,) + cost.shape[:2] or p2.dtype != cost.dtype:
-        raise GStereoError(f"P2 maps must be (8, H, W) {cost.dtype}, got {p2.shape} {p2.dtype}")
+    if cost.dtype not in (np.uint8, np.uint16, np.float32):
+        raise GStereoError(f"cost must be uint8, uint16 or float32, got {cost.dtype}")
+    if p2.shape != (8,) + cost.shape[:2] or p2.dtype != sum_dtype(cost.dtype):
+        raise GStereoError(f"P2 maps must be (8, H, W) {sum_dtype(cost.dtype)}, got {p2.shape} {p2.dtype}")
     if paths not in (4, 8):
         raise GStereoError(f"paths must be 4 or 8, got {paths}")
 
@@ -260,7 +266,7 @@ def _check(cost: np.ndarray, P1, p2: np.ndarray, paths: int) -> None:
 def _prepare(cost: np.ndarray, P1, p2: np.ndarray, paths: int, cost_max: Optional[float]):
     """Checks the inputs (and that uint16 sums cannot overflow); returns the sentinel ``big``."""
     _check(cost, P1, p2, paths)
-    if cost.dtype == np.uint16:
+    if cost.dtype != np.float32:
         cmax = float(cost.max()) if cost_max is None else float(cost_max)
         if not _fits_uint16(cmax, float(P1), float(p2.max()), paths):
             raise GStereoError(
@@ -272,10 +278,11 @@ def _prepare(cost: np.ndarray, P1, p2: np.ndarray, paths: int, cost_max: Optiona
 
 
 def _out(buf: Optional[np.ndarray], cost: np.ndarray) -> np.ndarray:
+    dt = sum_dtype(cost.dtype)
     if buf is None:
-        return aligned_empty(cost.shape, cost.dtype)
-    if buf.shape != cost.shape or buf.dtype != cost.dtype or not buf.flags.c_contiguous:
-        raise GStereoError(f"out arrays must be C-contiguous {cost.shape} {cost.dtype}, got {buf.shape} {buf.dtype}")
+        return aligned_empty(cost.shape, dt)
+    if buf.shape != cost.shape or buf.dtype != dt or not buf.flags.c_contiguous:
+        raise GStereoError(f"out arrays must be C-contiguous {cost.shape} {dt}, got {buf.shape} {buf.dtype}")
     return buf
 
 
@@ -291,11 +298,11 @@ def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel, want_right=Tru
     the other chain's sum waits, with ``mode`` (ADD or WTA). Without ``split`` each chain
     stores its sum over all rows, into ``S1`` and ``S2``. Scratch (fresh each call, kept by
     the chains between their two calls): per chain a 2 x (ndir + 1) x (W + 2) x (D + 2, rounded up to 16) buffer
-    of the cost's dtype (2.9 MB at W = 1242, D = 128, uint16) plus a few rows. Returns (left, right),
+    of the sums' dtype (2.9 MB at W = 1242, D = 128, uint16) plus a few rows. Returns (left, right),
     (H, W) float32 when ``mode`` is WTA (right None unless ``want_right``)."""
     H, W, D = cost.shape
     ndir = 3 if paths == 8 else 1
-    K, dt = ndir + 1, cost.dtype
+    K, dt = ndir + 1, sum_dtype(cost.dtype)
     # per chain: (parity, path, column, sentinel + D + sentinel, padded so that every row's
     # values start a 32-byte boundary)
     B = aligned_empty((2, 2, K, W + 2, (D + 2 + 15) // 16 * 16), dt, 32, lead=1)
@@ -324,7 +331,7 @@ def aggregate_halves(
     """The path costs as two partial sums (the forward and backward chains, on two threads);
     ``aggregate`` is their sum. Same arguments as :func:`aggregate`; ``cost_max`` (the
     volume's maximum, if the caller knows it) saves a pass for the uint16 overflow check;
-    ``out``: two arrays shaped and typed like ``cost`` to write into."""
+    ``out``: two arrays shaped like ``cost``, of :func:`sum_dtype`, to write into."""
     big = _prepare(cost, P1, p2, paths, cost_max)
     cost = np.ascontiguousarray(cost)
     A, B = (None, None) if out is None else out
@@ -342,8 +349,8 @@ def aggregate_wta(
     disparities there, so the full sum and a second partial sum are never stored (one volume
     less to write and read back). Memory: ``cost`` and ``out``, plus 3 MB of scratch per chain.
 
-    Same arguments as :func:`aggregate` (``out``: one array shaped and typed like ``cost``
-    for the forward sum). Equal to ``winner_takes_all(aggregate(...), subpixel)``. ``right=False``:
+    Same arguments as :func:`aggregate` (``out``: one array shaped like ``cost``, of
+    :func:`sum_dtype`, for the forward sum). Equal to ``winner_takes_all(aggregate(...), subpixel)``. ``right=False``:
     no right-view map (its per-pixel minima are work the sweeps skip then), for a caller that has its own.
 
     Returns:
@@ -360,18 +367,20 @@ def aggregate(cost: np.ndarray, P1, p2: np.ndarray, paths: int = 8) -> np.ndarra
     """Sum of the path costs ``S = sum_r L_r`` (numba; two chains on two threads, one output volume).
 
     Args:
-        cost: (H, W, D) uint16 or float32 matching cost, C-contiguous.
+        cost: (H, W, D) uint8, uint16 or float32 matching cost, C-contiguous (uint8: half the
+            memory traffic of uint16 for costs that fit, the same result).
         P1: penalty for a 1 px disparity change, in cost units.
-        p2: (8, H, W) penalty for larger changes per direction (:func:`p2_maps`), cost's dtype.
+        p2: (8, H, W) penalty for larger changes per direction (:func:`p2_maps`), of
+            :func:`sum_dtype` (uint16 for uint8 and uint16 costs).
         paths: 4 (horizontal and vertical) or 8 (plus diagonals).
 
     Returns:
-        (H, W, D) of the cost's dtype. uint16 needs ``paths * (max C + max P2 + P1) < 65536``
+        (H, W, D) of :func:`sum_dtype`. Integer costs need ``paths * (max C + max P2 + P1) < 65536``
         (else GStereoError; ``gstereo.sgm.sgm_from_cost`` switches to float32 by itself).
     """
     big = _prepare(cost, P1, p2, paths, None)
     cost = np.ascontiguousarray(cost)
-    S = aligned_empty(cost.shape, cost.dtype)
+    S = aligned_empty(cost.shape, sum_dtype(cost.dtype))
     _run(cost, P1, p2, paths, big, True, ADD, S, S, False)
     return S
 
@@ -415,4 +424,4 @@ def aggregate_numpy(cost: np.ndarray, P1, p2: np.ndarray, paths: int = 8) -> np.
             best = np.minimum(np.minimum(prev, np.minimum(up, dn) + P1), pmin + pen[:, None])
             L[sl] = np.where(ok[:, None], cur + best - pmin, cur)
         total += L
-    return total.astype(cost.dtype)
+    return total.astype(sum_dtype(cost.dtype))

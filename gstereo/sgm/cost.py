@@ -27,10 +27,9 @@ def popcount64(v: np.uint64) -> np.uint64:
 
 
 @njit(cache=True, parallel=True)
-def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, mode):
+def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, mode, imax):
     H, W = cl.shape
     guided = index.shape[0] > 0
-    imax = np.float32(65535.0)
     for y in prange(H):
         # rev[W - 1 - x + d] = R[y, x - d]: contiguous in d, so the popcounts vectorise;
         # unsigned indices skip numba's negative-index wraparound (which forces gathers)
@@ -62,8 +61,9 @@ def hamming_cost(
     Args:
         census_left, census_right: (H, W) uint64 codes from :func:`census_transform`.
         max_disp: number of disparities D (candidates 0..D-1 px).
-        out: optional (H, W, D) uint16 C-contiguous array to write into (reused buffers skip
-            the page faults of a fresh 100 MB volume).
+        out: optional (H, W, D) uint16 or uint8 C-contiguous array to write into (reused buffers
+            skip the page faults of a fresh 100 MB volume; uint8 halves the volume where every cost,
+            guided ones included, stays below 256: the caller's bound, modulated costs saturate).
         modulation: hint weights (:func:`gstereo.sgm.modulate.modulation_plan`) applied to each
             hinted row as it is written: the result equals ``modulate_cost`` of the plain cost.
         invalid_cost: the cost where ``x - d < 0`` (rSGM: 12, half of the 24 bits); None
@@ -72,7 +72,7 @@ def hamming_cost(
             ``invalid_cost`` everywhere (rSGM: the 2 rows where its 5x5 census is not computed).
 
     Returns:
-        (H, W, D) uint16 cost ``C[y, x, d] = popcount(L[y, x] ^ R[y, x - d])``. Where ``x - d < 0``
+        (H, W, D) uint16 (or ``out``'s dtype) cost ``C[y, x, d] = popcount(L[y, x] ^ R[y, x - d])``. Where ``x - d < 0``
         the right pixel is clamped to column 0 by default (the cost of the largest visible
         disparity is repeated), a neutral value: a large constant there biases the aggregation.
     """
@@ -89,15 +89,18 @@ def hamming_cost(
     shape = census_left.shape + (int(max_disp),)
     if out is None:
         out = np.empty(shape, np.uint16)
-    elif out.shape != shape or out.dtype != np.uint16 or not out.flags.c_contiguous:
-        raise GStereoError(f"out must be a C-contiguous {shape} uint16 array, got {out.shape} {out.dtype}")
+    elif out.shape != shape or out.dtype not in (np.uint8, np.uint16) or not out.flags.c_contiguous:
+        raise GStereoError(f"out must be a C-contiguous {shape} uint16 or uint8 array, got {out.shape} {out.dtype}")
+    imax = np.iinfo(out.dtype).max
+    if invalid_cost is not None and invalid_cost > imax:
+        raise GStereoError(f"invalid_cost {invalid_cost} does not fit a {out.dtype} cost volume")
     if modulation is None:
         return _hamming(census_left, census_right, int(max_disp), out, _NO_INDEX, _NO_BASE, _NO_WIN, np.float32(1),
-                       invalid, edge_rows, 0)
+                       invalid, edge_rows, 0, np.float32(imax))
     if modulation.index.shape != census_left.shape:
         raise GStereoError(f"modulation for {modulation.index.shape} does not match the census codes {census_left.shape}")
     return _hamming(census_left, census_right, int(max_disp), out, modulation.index, modulation.base, modulation.win,
-                    modulation.k, invalid, edge_rows, rounding_mode(modulation.rounding, True))
+                    modulation.k, invalid, edge_rows, rounding_mode(modulation.rounding, True), np.float32(imax))
 
 
 _NO_INDEX, _NO_BASE, _NO_WIN = np.empty((0, 0), np.int32), np.empty(0, np.int64), np.empty((0, 1), np.float32)

@@ -133,7 +133,7 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
     (2 paths: ``L_0 + L_1``), then by ``mode``: STORE ``S[co + d] = T``; ADD ``S[co + d] += T``; SUMS
     ``sums[d] = S[co + d] + T``; KEYS (uint16) ``keys[d] = (S[co + d] + T) << 16 | idx[d]`` (uint32);
     MINS (uint16) as SUMS, and finds the lowest sum and its smallest d.
-    ``B``, ``cost``, ``S``, ``sums`` of one dtype (uint16 or float32). ``cost`` and ``S`` at offset
+    ``B``, ``S``, ``sums`` of one dtype (uint16 or float32), ``cost`` of it too or uint8 (with uint16). ``cost`` and ``S`` at offset
     ``ahead`` (a pixel further on) are prefetched.
 
     Returns ``(m_0, m_1, m_2, m_3, kb)``: each path's minimum over these disparities and ``big``
@@ -141,7 +141,7 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
     ``0xFFFF << 16`` when n = 0); 0xFFFFFFFF in the other modes.
     """
     dt = B.dtype
-    if dt not in LANES or cost.dtype != dt or S.dtype != dt:
+    if dt not in LANES or S.dtype != dt or not (cost.dtype == dt or (dt == types.uint16 and cost.dtype == types.uint8)):
         return None
     retty = types.Tuple((dt, dt, dt, dt, types.uint32))
     # the modes this dtype can take: KEYS needs uint16 sums, SUMS a buffer of the sums' dtype
@@ -191,6 +191,8 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
                 with cgutils.for_range(builder, count) as loop:
                     off = builder.mul(loop.index, _I64(lanes))
                     cv = a.load(3, builder.add(co, off))
+                    if cost.dtype != dt:  # uint8 costs, uint16 sums
+                        cv = builder.zext(cv, vt)
                     t = None
                     for p in range(paths):
                         s = builder.add(srcs[p], off)
