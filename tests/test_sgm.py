@@ -362,7 +362,8 @@ def test_flip_mirrors_every_layout():
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 255, (5, 7, 3)).astype(np.uint8)
     for a in (rgb, rgb[:, 1:], rgb[..., 0], rng.random((5, 7)).astype(np.float32), rng.random((5, 7, 1)).astype(np.float32),
-              rng.random((5, 7)), np.zeros((5, 7), bool), rng.integers(0, 9, (5, 7)).astype(np.uint16)):
+              rng.random((5, 7)), np.zeros((5, 7), bool), rng.integers(0, 9, (5, 7)).astype(np.uint16),
+              rng.integers(0, 2**32, (5, 7), dtype=np.uint64).astype(np.uint32)):  # census codes, the top bit too
         f = _flip(a)
         assert f.dtype == a.dtype and f.flags.c_contiguous
         np.testing.assert_array_equal(f, a[:, ::-1])

@@ -317,16 +317,25 @@ def census_cost(
     border: str = "replicate",
 ) -> Tuple[np.ndarray, np.ndarray]:
     """Gray left image and (H, W, max_disp) uint16 census Hamming cost of a stereo pair
-    (written into ``out`` when given; guided by ``modulation`` when given, as it is written;
-    ``invalid_cost`` as :func:`hamming_cost`, ``border`` as :func:`census_transform`)."""
+    (written into ``out`` when given, uint16 or uint8; guided by ``modulation`` when given, as it
+    is written; ``invalid_cost`` as :func:`hamming_cost`, ``border`` as :func:`census_transform`)."""
+    gl, _, cl, cr = _census(left, right, max_disp, window, border)
+    return gl, _hamming(cl, cr, max_disp, out, modulation, invalid_cost, window, border)
+
+
+def _census(left, right, max_disp: int, window: Tuple[int, int], border: str):
+    """(gray left, gray right, census left, census right) of a checked pair."""
     gl, gr = to_gray(left), to_gray(right)
     if gl.shape != gr.shape:
         raise GStereoError(f"left {left.shape} and right {right.shape} images differ in size")
     if not 2 <= int(max_disp) <= gl.shape[1]:
         raise GStereoError(f"max_disp must be in [2, image width {gl.shape[1]}], got {max_disp}")
-    cl, cr = census_transform(gl, window, border), census_transform(gr, window, border)
+    return gl, gr, census_transform(gl, window, border), census_transform(gr, window, border)
+
+
+def _hamming(cl, cr, max_disp: int, out, modulation, invalid_cost, window: Tuple[int, int], border: str) -> np.ndarray:
     edge_rows = window[0] // 2 if border == "wrap" else 0  # rSGM computes no census there
-    return gl, hamming_cost(cl, cr, int(max_disp), out, modulation, invalid_cost, edge_rows)
+    return hamming_cost(cl, cr, int(max_disp), out, modulation, invalid_cost, edge_rows)
 
 
 def _cost_bound(params: SGMParams) -> float:
@@ -337,8 +346,9 @@ def _cost_bound(params: SGMParams) -> float:
 def _flip(a: np.ndarray) -> np.ndarray:
     """(H, W[, C]) mirrored left-right, C-contiguous: ``cv2.flip`` for images and maps (vectorised, unlike
     numpy's copy of a reversed view of a colour image), numpy for what OpenCV does not take."""
-    if a.dtype in (np.uint8, np.uint16, np.float32) and (a.ndim == 2 or (a.ndim == 3 and a.shape[2] in (3, 4))):
-        return cv2.flip(np.ascontiguousarray(a), 1)
+    if a.dtype in (np.uint8, np.uint16, np.float32, np.uint32) and (a.ndim == 2 or (a.ndim == 3 and a.shape[2] in (3, 4))):
+        like = np.int32 if a.dtype == np.uint32 else a.dtype  # census codes: OpenCV moves them as int32, bit for bit
+        return cv2.flip(np.ascontiguousarray(a).view(like), 1).view(a.dtype)
     return np.ascontiguousarray(a[:, ::-1])
 
 
@@ -363,14 +373,20 @@ def right_view_disparity(
 
 
 def _right_view(left, right, max_disp: int, plan: Optional[Modulation], params: SGMParams,
-                out: Optional[np.ndarray], penalty_image: Optional[np.ndarray]) -> np.ndarray:
-    """:func:`right_view_disparity` from the left view's :class:`Modulation` plan (or None)."""
+                out: Optional[np.ndarray], penalty_image: Optional[np.ndarray], census=None) -> np.ndarray:
+    """:func:`right_view_disparity` from the left view's :class:`Modulation` plan (or None).
+    ``census``: the pair's :func:`_census`, whose mirrored codes are the mirrored pair's with the
+    bits of each window row reversed (replicated borders), which no Hamming distance sees."""
     bound = _cost_bound(params)
     if plan is not None:
         plan = right_view_plan(plan)
         bound *= max(1.0, float(plan.k))
-    gray, cost = census_cost(_flip(right), _flip(left), max_disp, params.census, out, plan, params.invalid_cost,
-                             params.census_border)
+    if census is None or params.census_border != "replicate":
+        census = _census(_flip(right), _flip(left), max_disp, params.census, params.census_border)
+    else:
+        census = tuple(_flip(a) for a in (census[1], census[0], census[3], census[2]))
+    gray = census[0]
+    cost = _hamming(census[2], census[3], max_disp, out, plan, params.invalid_cost, params.census, params.census_border)
     if penalty_image is not None:
         gray = _flip(to_gray(penalty_image))
     return _flip(_disparities(cost, params, gray, np.ceil(bound), right=False)[0])
@@ -419,18 +435,21 @@ def sgm(
             if guided else None)  # the weights of both views
     tp = time.perf_counter()
     disp_r = None
+    census = _census(left, right, max_disp, params.census, params.census_border)  # both views' (replicated borders)
+    tc = time.perf_counter()
     if params.lr_check and params.right_view == "own":  # first: it reuses the cost buffer
         disp_r = _right_view(left, right, max_disp, plan, params, buf,
-                             penalty_images[1] if penalty_images is not None else None)
+                             penalty_images[1] if penalty_images is not None else None, census)
     t1 = time.perf_counter()
-    gray, cost = census_cost(left, right, max_disp, params.census, buf, plan, params.invalid_cost,  # modulated as written
-                             params.census_border)
+    gray = census[0]
+    cost = _hamming(census[2], census[3], max_disp, buf, plan, params.invalid_cost, params.census,  # modulated as written
+                    params.census_border)
     if penalty_images is not None:
         gray = to_gray(penalty_images[0])
     t2 = time.perf_counter()
     out = sgm_from_cost(cost, params, gray, timings, bound, disp_r, g, m)
     if timings is not None:
-        timings.update(modulate=tp - t0, right_view=t1 - tp, census_cost=t2 - t1)
+        timings.update(modulate=tp - t0, right_view=t1 - tc, census_cost=(tc - tp) + (t2 - t1))
     return out
 
 

@@ -139,12 +139,16 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     Scratch of the chain (kept between calls, so a chain can stop at a row and go on later):
     ``B`` (2, K, W + 2, >= D + 2) with K = ndir + 1: per row parity (current and previous image
     row) and path (j < ndir the paths from the previous row: vertical, then the predecessors at
-    x - 1 and x + 1; j = ndir the horizontal one), the costs of image column x at column x + 1,
-    values at 1..D between two sentinels ``big`` that never win a minimum. Columns 0 and W + 1,
-    and every column before the first row, hold zeros and minimum 0: a path's first pixel then
-    gets ``L = C`` from the recurrence, with no test in the pixel loop. ``M`` (2, K, W + 2): the
-    minima. WTA: uint16 sums (``packed``) go through :func:`wta_pixel_keys`
-    (``idx`` = arange(D) uint32), float32 ones through :func:`wta_pixel`. The arrays those take
+    x - 1 and x + 1), the costs of image column x at column x + 1, values at 1..D between two
+    sentinels ``big`` that never win a minimum; the horizontal path (j = ndir) writes its columns 1
+    and 2 in turn (a pixel's predecessor is the one just written: 8% faster on two threads than a
+    row of them, which went out to L3), its first pixel reading column 0. Columns 0 and W + 1, and
+    every column before the first row, hold zeros and minimum 0: a path's first pixel then gets
+    ``L = C`` from the recurrence, with no test in the pixel loop. ``M`` (2, K, W + 2): the minima
+    of the paths from the previous row (the horizontal one's is carried along the row). WTA:
+    uint16 sums (``packed``) go through :func:`wta_pixel_min` (no right view; the minimum found as
+    the sums are written) or :func:`wta_pixel_keys` (``idx`` = arange(D) uint32), float32 ones
+    through :func:`wta_pixel`. The arrays those take
     are allocated here, not views of one shared array: a call passing an array updates its
     refcount atomically, and two threads updating the same count serialise on its cache line
     (``benchmarks/bench_kernels.py`` on two threads shows it). Elsewhere arrays are
@@ -178,9 +182,9 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
             # the paths from the previous row, then the horizontal one (its predecessor: this row),
             # and their sum in the order v + diagonals + h (with 4 paths: v + h)
             r0 = np.uint64((cur * K * Wp + c) * Dp)
-            rh = np.uint64(((cur * K + ndir) * Wp + c) * Dp)
+            rh = np.uint64(((cur * K + ndir) * Wp + 1 + t % 2) * Dp)
             s0 = np.uint64((prv * K * Wp + c) * Dp)
-            sh = np.uint64(((cur * K + ndir) * Wp + c - step) * Dp)
+            sh = np.uint64(((cur * K + ndir) * Wp + (0 if t == 0 else 1 + (t - 1) % 2)) * Dp)
             p0 = M[prv, 0, c]
             j0, jh = _cast(p0 + p2[base, y, x], P1), _cast(ph + p2[hdir, y, x], P1)
             if ndir == 3:

@@ -11,7 +11,7 @@ from ..errors import GStereoError
 
 
 def _kernel(code_t):
-    """The census kernel with ``code_t`` (uint32 or uint64) codes per row. A window neighbour at a
+    """The census kernel with ``code_t`` (uint32 or uint64) codes. A window neighbour at a
     time over a whole row: contiguous, with unsigned indices (no negative-index wraparound), so it
     vectorises; 32-bit codes and 32-bit intensities fill twice the SIMD lanes of 64-bit ones."""
     one = code_t(1)
@@ -19,7 +19,7 @@ def _kernel(code_t):
     def census(gray: np.ndarray, wh: int, ww: int, wrap: bool) -> np.ndarray:
         H, W = gray.shape
         ry, rx = wh // 2, ww // 2
-        out = np.empty((H, W), np.uint64)
+        out = np.empty((H, W), code_t)
         for y in prange(H):
             code = np.zeros(W, code_t)
             centre = gray[y]
@@ -62,7 +62,8 @@ def census_transform(gray: np.ndarray, window: Tuple[int, int] = (5, 5), border:
             neighbouring row as rSGM's SSE census does (it walks the image as one stream).
 
     Returns:
-        (H, W) uint64; bit ``i`` (row-major order over the window without its centre, the first
+        (H, W) uint32 for windows of at most 32 neighbours (5x5: 24), else uint64 (the Hamming
+        cost of 32-bit codes takes half the SIMD work); bit ``i`` (row-major order over the window without its centre, the first
         neighbour in the highest bit) is 1 where that neighbour is darker than the centre.
         Rows above and below the image replicate the border.
     """

@@ -9,6 +9,7 @@ from numba import njit, prange
 
 from ..errors import GStereoError
 from .modulate import Modulation, apply_row, rounding_mode
+from .simd import hamming_vectors
 
 _M1 = np.uint64(0x5555555555555555)
 _M2 = np.uint64(0x3333333333333333)
@@ -30,10 +31,11 @@ def popcount64(v: np.uint64) -> np.uint64:
 def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, mode, imax):
     H, W = cl.shape
     guided = index.shape[0] > 0
+    flat = out.reshape(-1)
     for y in prange(H):
         # rev[W - 1 - x + d] = R[y, x - d]: contiguous in d, so the popcounts vectorise;
         # unsigned indices skip numba's negative-index wraparound (which forces gathers)
-        rev = np.empty(W, np.uint64)
+        rev = np.empty(W, cl.dtype)
         for x in range(W):
             rev[np.uint64(W - 1 - x)] = cr[y, x]
         computed = edge_rows <= y < H - edge_rows
@@ -41,8 +43,10 @@ def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, mode, imax
             a = cl[y, x]
             n = min(D, x + 1) if computed else 0
             b = W - 1 - x
-            for d in range(n):
-                out[y, x, d] = np.uint16(popcount64(a ^ rev[np.uint64(b + d)]))
+            nv = n // 16
+            hamming_vectors(a, rev, np.uint64(b), flat, np.uint64((y * W + x) * D), nv)
+            for d in range(nv * 16, n):
+                out[y, x, d] = np.uint16(popcount64(np.uint64(a ^ rev[np.uint64(b + d)])))
             edge = out[y, x, n - 1] if invalid < 0 else np.uint16(invalid)
             for d in range(n, D):
                 out[y, x, d] = edge
@@ -59,7 +63,7 @@ def hamming_cost(
     """Census Hamming cost volume.
 
     Args:
-        census_left, census_right: (H, W) uint64 codes from :func:`census_transform`.
+        census_left, census_right: (H, W) uint32 or uint64 codes from :func:`census_transform`.
         max_disp: number of disparities D (candidates 0..D-1 px).
         out: optional (H, W, D) uint16 or uint8 C-contiguous array to write into (reused buffers
             skip the page faults of a fresh 100 MB volume; uint8 halves the volume where every cost,
@@ -78,8 +82,8 @@ def hamming_cost(
     """
     if census_left.shape != census_right.shape or census_left.ndim != 2:
         raise GStereoError(f"census codes must be two equal (H, W) maps, got {census_left.shape} and {census_right.shape}")
-    if census_left.dtype != np.uint64 or census_right.dtype != np.uint64:
-        raise GStereoError(f"census codes must be uint64, got {census_left.dtype} and {census_right.dtype}")
+    if census_left.dtype != census_right.dtype or census_left.dtype not in (np.uint32, np.uint64):
+        raise GStereoError(f"census codes must be both uint32 or both uint64, got {census_left.dtype} and {census_right.dtype}")
     if int(max_disp) < 2:
         raise GStereoError(f"max_disp must be >= 2, got {max_disp}")
     if invalid_cost is not None and not 0 <= invalid_cost <= 65535:

@@ -228,3 +228,30 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
         return context.make_tuple(builder, retty, out + [builder.load(kres)])
 
     return retty(B, src, dst, cost, co, pm, jump, P1, big, S, keys, sums, idx, npaths, mode, n, ahead), codegen
+
+
+@intrinsic
+def hamming_vectors(typingctx, a, rev, b, out, o, n):
+    """``out[o + d] = popcount(a ^ rev[b + d])`` for the first ``n * 16`` d (census codes ``a``
+    and ``rev`` of one dtype, uint32 or uint64; ``out`` uint8 or uint16): 16 costs a vector, LLVM's
+    population count (``vpshufb`` nibble tables on AVX2)."""
+    if rev.dtype not in (types.uint32, types.uint64) or out.dtype not in (types.uint8, types.uint16):
+        return None
+    ct, lanes = rev.dtype, 16
+
+    def codegen(context, builder, sig, args):
+        ty = sig.args
+        v = _Vectors(context, builder, sig, args, lanes)
+        code = ir.VectorType(context.get_value_type(ct), lanes)
+        cost = ir.VectorType(context.get_value_type(out.dtype), lanes)
+        av = _splat(builder, code, context.cast(builder, args[0], ty[0], ct))
+        b_, o_, count = (context.cast(builder, args[i], ty[i], types.intp) for i in (2, 4, 5))
+        ctpop = cgutils.get_or_insert_function(builder.module, ir.FunctionType(code, [code]),
+                                               f"llvm.ctpop.v{lanes}i{ct.bitwidth}")
+        with cgutils.for_range(builder, count) as loop:
+            off = builder.mul(loop.index, _I64(lanes))
+            bits = builder.call(ctpop, [builder.xor(av, v.load(1, builder.add(b_, off)))])
+            v.store(builder.trunc(bits, cost), 3, builder.add(o_, off))
+        return context.get_dummy_value()
+
+    return types.void(a, rev, b, out, o, n), codegen
