@@ -5,8 +5,8 @@
 
 Per round, on one pair, in this process and in the CLI's order: read and decode the pair (the dataset
 class), draw the paper's KITTI hints (the run's config), guided SGM with the default parameters (its own
-stage times: the modulation plan, the right view's SGM, the left census + Hamming cost, the left
-aggregation + WTA, the LR check / fill / filters), the metrics of every region, and the record entry written
+stage times: the modulation plan, the right view's SGM from the shared census, the census of both
+images + the left Hamming cost, the left aggregation + WTA, the LR check / fill / filters), the metrics of every region, and the record entry written
 to disk atomically. OpenCV MODE_SGBM (5 paths) and MODE_HH (8 paths) run on the same grey pair in the same
 rounds (blockSize 5, disp12MaxDiff 1, no uniqueness / speckle filter, as ``bench_sgm.py``). Best of
 ``--repeat`` per side, numba warmed up first. Prints the stage table and the end-to-end ratios (issue 21's
@@ -14,9 +14,10 @@ bar: end to end <= 1.0x MODE_SGBM on 2 cores).
 
 Then the memory floor of the two 8-path aggregations: the volume traffic their sweeps cannot avoid
 (``gstereo.sgm.aggregate._run``: per view, each of the two chains reads the cost volume once and the
-sum volume is written once and read back once), streamed on the same threads with no arithmetic, and the
-end-to-end time the pipeline would take with both aggregations at that floor (its other stages as
-measured; the right view's aggregation taken as its stage less the left census cost).
+sum volume is written once and read back once; the cost in the dtype the pipeline uses,
+``cost_volume_dtype``), streamed on the same threads with no arithmetic, and the end-to-end time the
+pipeline would take with both aggregations at that floor (its other stages as measured; the right view's
+aggregation taken as its stage less the census cost stage, which is close to the right view's Hamming cost).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from gstereo import metrics as M
 from gstereo.atomic import atomic_write_text
 from gstereo.errors import GStereoError
 from gstereo.evaluate import RunConfig, build_dataset, build_pipeline, make_hints
-from gstereo.sgm import sgm
+from gstereo.sgm import cost_volume_dtype, sgm
 from gstereo.sgm.aggregate import aligned_empty
 
 KITTI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "kitti2015"
@@ -62,14 +63,15 @@ def _stream(C, S, m, second):
             for y in range(lo, hi):
                 for x in range(W):
                     for d in range(D):
-                        S[y, x, d] = C[y, x, d]
+                        S[y, x, d] = np.uint16(C[y, x, d])
         acc[g] = a
     return acc
 
 
-def memory_floor(shape, repeat: int) -> float:
-    """Seconds (best of ``repeat``) to stream one view's aggregation volumes (cost and sum, uint16)."""
-    C, S = aligned_empty(shape, np.uint16), aligned_empty(shape, np.uint16)
+def memory_floor(shape, cost_dtype, repeat: int) -> float:
+    """Seconds (best of ``repeat``) to stream one view's aggregation volumes (the cost as the pipeline
+    has it, the sum uint16)."""
+    C, S = aligned_empty(shape, cost_dtype), aligned_empty(shape, np.uint16)
     C[...] = 1
     m = (shape[0] + 1) // 2
     best = np.inf
@@ -150,7 +152,7 @@ def main(argv=None) -> None:
     print(f"ratio end to end / MODE_HH:   {g / best['cv2 MODE_HH (8 paths)']:.2f}")
     st = stages["gstereo (as `gstereo run`)"]
     aggregation = st["aggregate_wta"] + st["right_view"] - st["census_cost"]
-    floor = 2 * memory_floor(s.left.shape[:2] + (a.disp,), a.repeat)
+    floor = 2 * memory_floor(s.left.shape[:2] + (a.disp,), cost_volume_dtype(pipe.params, cfg.k), a.repeat)
     at_floor = g - aggregation + floor
     print(f"memory floor of the two aggregations (their volumes streamed, no arithmetic): {floor:.3f} s "
           f"(measured: {aggregation:.3f} s)")

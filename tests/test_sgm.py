@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -47,6 +49,11 @@ class TestCensus:
         # neighbours row-major without the centre: 1 5 1 9 0 4 7 3; darker than 4 -> 1 0 1 0 1 0 0 1
         assert code == 0b10101001
 
+    def test_feature_code_width(self):
+        img = np.random.default_rng(4).integers(0, 256, (6, 9)).astype(np.uint8)
+        assert census_transform(img, (5, 5)).dtype == np.uint32  # 24 neighbours: 32-bit codes
+        assert census_transform(img, (7, 9)).dtype == np.uint64
+
     def test_feature_constant_image_is_zero(self):
         assert not census_transform(np.full((6, 7), 50, np.uint8), (5, 5)).any()
 
@@ -86,6 +93,18 @@ class TestHamming:
             assert cost[y, x, d] == bin(int(cl[y, x]) ^ int(cr[y, x - d])).count("1")
         # x - d < 0 repeats the cost of the largest visible disparity (right column 0)
         assert (cost[1, 2, 3:] == cost[1, 2, 2]).all()
+
+    @pytest.mark.parametrize("codes", [np.uint32, np.uint64])
+    def test_feature_vectors_and_tail_equal_the_definition(self, codes):
+        # D = 37: two 16-cost vectors and a scalar tail per pixel; codes with their top bits set
+        rng = np.random.default_rng(3)
+        cl, cr = (rng.integers(0, 2**63, (3, 50), dtype=np.uint64).astype(codes) * codes(2) + codes(1) for _ in range(2))
+        bits = np.vectorize(lambda v: bin(int(v)).count("1"))
+        for out in (None, np.empty((3, 50, 37), np.uint8)):
+            cost = hamming_cost(cl, cr, 37, out)
+            for x in (0, 20, 49):
+                want = bits(cl[:, x, None] ^ cr[:, np.maximum(x - np.arange(37), 0)])
+                np.testing.assert_array_equal(cost[:, x], want)
 
     def test_feature_uint8_volume_equals_uint16(self):
         # one byte a cost where they fit (sgm's default: 24 bits x k = 10), guided rows included
@@ -367,3 +386,16 @@ def test_flip_mirrors_every_layout():
         f = _flip(a)
         assert f.dtype == a.dtype and f.flags.c_contiguous
         np.testing.assert_array_equal(f, a[:, ::-1])
+
+
+@pytest.mark.parametrize("module", ["aggregate", "cost"])
+def test_cached_kernels_name_their_sources(module):
+    # numba's cache of a file's functions follows that file's text alone: the kernels they inline
+    # from other files must be named there by digest, so that an edit there recompiles them
+    import hashlib
+    import importlib
+
+    mod = importlib.import_module(f"gstereo.sgm.{module}")
+    for name, digest in mod.KERNEL_SOURCES.items():
+        have = hashlib.sha256((Path(mod.__file__).parent / name).read_bytes()).hexdigest()[:16]
+        assert have == digest, f"{name} changed: set {module}.py's KERNEL_SOURCES[{name!r}] to {have!r}"

@@ -343,6 +343,18 @@ def _cost_bound(params: SGMParams) -> float:
     return float(max(params.census[0] * params.census[1] - 1, params.invalid_cost or 0))
 
 
+def _guided_bound(params: SGMParams, k: Optional[float]) -> float:
+    """The largest census cost guided with gain ``k`` (None: unguided): times at most k."""
+    return float(np.ceil(_cost_bound(params) * (max(1.0, float(k)) if k is not None else 1.0)))
+
+
+def cost_volume_dtype(params: SGMParams, k: Optional[float] = None) -> np.dtype:
+    """The dtype of the census cost volume :func:`sgm` builds for both views: uint8 where every
+    cost fits, guided with gain ``k`` included (None: unguided; the default 5x5 census and k = 10:
+    24 x 10 = 240), else uint16. One byte a cost halves the volume the sweeps stream."""
+    return np.dtype(np.uint8 if _guided_bound(params, k) <= 255 else np.uint16)
+
+
 def _flip(a: np.ndarray) -> np.ndarray:
     """(H, W[, C]) mirrored left-right, C-contiguous: ``cv2.flip`` for images and maps (vectorised, unlike
     numpy's copy of a reversed view of a colour image), numpy for what OpenCV does not take."""
@@ -377,10 +389,8 @@ def _right_view(left, right, max_disp: int, plan: Optional[Modulation], params: 
     """:func:`right_view_disparity` from the left view's :class:`Modulation` plan (or None).
     ``census``: the pair's :func:`_census`, whose mirrored codes are the mirrored pair's with the
     bits of each window row reversed (replicated borders), which no Hamming distance sees."""
-    bound = _cost_bound(params)
-    if plan is not None:
-        plan = right_view_plan(plan)
-        bound *= max(1.0, float(plan.k))
+    plan = right_view_plan(plan) if plan is not None else None
+    bound = _guided_bound(params, plan.k if plan is not None else None)
     if census is None or params.census_border != "replicate":
         census = _census(_flip(right), _flip(left), max_disp, params.census, params.census_border)
     else:
@@ -389,7 +399,7 @@ def _right_view(left, right, max_disp: int, plan: Optional[Modulation], params: 
     cost = _hamming(census[2], census[3], max_disp, out, plan, params.invalid_cost, params.census, params.census_border)
     if penalty_image is not None:
         gray = _flip(to_gray(penalty_image))
-    return _flip(_disparities(cost, params, gray, np.ceil(bound), right=False)[0])
+    return _flip(_disparities(cost, params, gray, bound, right=False)[0])
 
 
 def sgm(
@@ -423,10 +433,8 @@ def sgm(
     t0 = time.perf_counter()
     H, W = left.shape[:2]
     guided = hints is not None and hint_mask is not None and bool(hint_mask.any())
-    bound = np.ceil(_cost_bound(params) * (max(1.0, float(k)) if guided else 1.0))  # times <= k where guided
-    # both views' volume, one byte a cost where every cost fits (the default census and k: 24 x 10)
-    buf = (_buffer("cost", (H, W, int(max_disp)), np.uint8 if bound <= 255 else np.uint16)
-           if 2 <= int(max_disp) <= W else None)
+    bound = _guided_bound(params, k if guided else None)
+    buf = _buffer("cost", (H, W, int(max_disp)), cost_volume_dtype(params, k if guided else None)) if 2 <= int(max_disp) <= W else None
     if guided:
         check_hints(hints, hint_mask, (H, W))
         hint_mask = hint_mask.astype(bool, copy=False)
@@ -454,7 +462,7 @@ def sgm(
 
 
 __all__ = [
-    "SGMParams", "PRESETS", "RIGHT_VIEWS", "preset_params", "sgm", "right_view_disparity", "hints_to_right",
+    "SGMParams", "PRESETS", "cost_volume_dtype", "RIGHT_VIEWS", "preset_params", "sgm", "right_view_disparity", "hints_to_right",
     "sgm_from_cost", "modulate_cost", "modulation_plan", "Modulation", "census_transform", "hamming_cost", "census_cost", "aggregate", "aggregate_halves", "aggregate_numpy", "aggregate_wta", "p2_maps", "winner_takes_all", "lr_check",
     "fill_invalid", "agrees_with_hints", "speckles", "to_gray", "clear_workspace",
 ]

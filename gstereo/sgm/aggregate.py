@@ -32,6 +32,11 @@ from .modulate import rounding_mode
 from .simd import ADD, KEYS, MINS, STORE, SUMS, chain_pixel, lanes
 from .wta import wta_pixel, wta_pixel_keys, wta_pixel_min
 
+# Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
+# kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
+# recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
+KERNEL_SOURCES = {"simd.py": "5cc08d3394634e2c", "wta.py": "e82b1f2ade4005b3"}
+
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
 

@@ -11,6 +11,11 @@ from ..errors import GStereoError
 from .modulate import Modulation, apply_row, rounding_mode
 from .simd import hamming_vectors
 
+# Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
+# kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
+# recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
+KERNEL_SOURCES = {"modulate.py": "8a92862a00a2fb1c", "simd.py": "5cc08d3394634e2c"}
+
 _M1 = np.uint64(0x5555555555555555)
 _M2 = np.uint64(0x3333333333333333)
 _M4 = np.uint64(0x0F0F0F0F0F0F0F0F)

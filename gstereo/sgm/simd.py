@@ -1,5 +1,5 @@
-"""The SGM sweeps' per-pixel work as one explicit 256-bit vector loop (a numba intrinsic
-emitting LLVM vector IR).
+"""The SGM sweeps' per-pixel work as one explicit 256-bit vector loop (numba intrinsics emitting
+LLVM vector IR).
 
 Left to numba's loop vectoriser, each path at each pixel was its own loop over the D
 disparities, with runtime alias checks and spilled addresses, and the chain's sum a fifth
@@ -10,8 +10,9 @@ handles the disparities past ``n * lanes`` itself. Element-wise the arithmetic i
 code's in the same order (uint16 wraps; float32 adds without reassociation), so results are
 bit-identical to it.
 
-Arrays are 1-D C-contiguous; offsets are element indices. Numba's cache of the sweeps
-(``aggregate._sweep``) is keyed on aggregate.py alone: touch it after editing this file.
+Arrays are 1-D C-contiguous; offsets are element indices. Also here: :func:`hamming_vectors`, the
+census cost's row. The files inlining these carry this file's digest (``KERNEL_SOURCES``), so that
+numba's cache of theirs, keyed on their own text, follows an edit here.
 """
 
 from __future__ import annotations
