@@ -434,7 +434,8 @@ def sgm(
     H, W = left.shape[:2]
     guided = hints is not None and hint_mask is not None and bool(hint_mask.any())
     bound = _guided_bound(params, k if guided else None)
-    buf = _buffer("cost", (H, W, int(max_disp)), cost_volume_dtype(params, k if guided else None)) if 2 <= int(max_disp) <= W else None
+    dtype = cost_volume_dtype(params, k if guided else None)  # both views' volume
+    buf = _buffer("cost", (H, W, int(max_disp)), dtype) if 2 <= int(max_disp) <= W else None
     if guided:
         check_hints(hints, hint_mask, (H, W))
         hint_mask = hint_mask.astype(bool, copy=False)

@@ -23,7 +23,6 @@ from typing import Optional, Tuple
 
 import numpy as np
 from numba import njit, prange
-
 from numba.extending import overload
 from numba.np.numpy_support import as_dtype
 
@@ -35,7 +34,7 @@ from .wta import wta_pixel, wta_pixel_keys, wta_pixel_min
 # Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
 # kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
 # recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
-KERNEL_SOURCES = {"simd.py": "5cc08d3394634e2c", "wta.py": "e82b1f2ade4005b3"}
+KERNEL_SOURCES = {"simd.py": "3c538afc52f18979", "wta.py": "e82b1f2ade4005b3"}
 
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
@@ -146,8 +145,8 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     row) and path (j < ndir the paths from the previous row: vertical, then the predecessors at
     x - 1 and x + 1), the costs of image column x at column x + 1, values at 1..D between two
     sentinels ``big`` that never win a minimum; the horizontal path (j = ndir) writes its columns 1
-    and 2 in turn (a pixel's predecessor is the one just written: 8% faster on two threads than a
-    row of them, which went out to L3), its first pixel reading column 0. Columns 0 and W + 1, and
+    and 2 in turn (a pixel's predecessor is the one just written: faster than a row of them,
+    which went out to L3), its first pixel reading column 0. Columns 0 and W + 1, and
     every column before the first row, hold zeros and minimum 0: a path's first pixel then gets
     ``L = C`` from the recurrence, with no test in the pixel loop. ``M`` (2, K, W + 2): the minima
     of the paths from the previous row (the horizontal one's is carried along the row). WTA:

@@ -1,5 +1,5 @@
-"""The SGM sweeps' per-pixel work as one explicit 256-bit vector loop (numba intrinsics emitting
-LLVM vector IR).
+"""Explicit 256-bit vector loops of SGM's hot kernels (numba intrinsics emitting LLVM vector IR):
+the sweeps' per-pixel work, and the Hamming cost's row.
 
 Left to numba's loop vectoriser, each path at each pixel was its own loop over the D
 disparities, with runtime alias checks and spilled addresses, and the chain's sum a fifth
@@ -10,9 +10,9 @@ handles the disparities past ``n * lanes`` itself. Element-wise the arithmetic i
 code's in the same order (uint16 wraps; float32 adds without reassociation), so results are
 bit-identical to it.
 
-Arrays are 1-D C-contiguous; offsets are element indices. Also here: :func:`hamming_vectors`, the
-census cost's row. The files inlining these carry this file's digest (``KERNEL_SOURCES``), so that
-numba's cache of theirs, keyed on their own text, follows an edit here.
+Arrays are 1-D C-contiguous; offsets are element indices. The files inlining these carry this
+file's digest (``KERNEL_SOURCES``), so that numba's cache of theirs, keyed on their own text,
+follows an edit here.
 """
 
 from __future__ import annotations
@@ -133,8 +133,8 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
     jump[p])) - pm[p]`` with ``C(d) = cost[co + d]``; the chain's sum ``T = ((L_0 + L_1) + L_2) + L_3``
     (2 paths: ``L_0 + L_1``), then by ``mode``: STORE ``S[co + d] = T``; ADD ``S[co + d] += T``; SUMS
     ``sums[d] = S[co + d] + T``; KEYS (uint16) ``keys[d] = (S[co + d] + T) << 16 | idx[d]`` (uint32);
-    MINS (uint16) as SUMS, and finds the lowest sum and its smallest d.
-    ``B``, ``S``, ``sums`` of one dtype (uint16 or float32), ``cost`` of it too or uint8 (with uint16). ``cost`` and ``S`` at offset
+    MINS (uint16) as SUMS, and finds the lowest sum and its smallest d. ``B``, ``S``, ``sums`` of one
+    dtype (uint16 or float32), ``cost`` of it too or uint8 (with uint16). ``cost`` and ``S`` at offset
     ``ahead`` (a pixel further on) are prefetched.
 
     Returns ``(m_0, m_1, m_2, m_3, kb)``: each path's minimum over these disparities and ``big``
@@ -200,7 +200,8 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
                         lo, mid, hi = (a.load(0, builder.add(s, _I64(j))) for j in range(3))
                         step = _add(builder, dt, _min(builder, dt, lo, hi), p1)
                         v = _min(builder, dt, _min(builder, dt, mid, step), jumps[p])
-                        L = builder.fsub(builder.fadd(cv, v), pms[p]) if dt == types.float32 else builder.sub(builder.add(cv, v), pms[p])
+                        L = (builder.fsub(builder.fadd(cv, v), pms[p]) if dt == types.float32
+                             else builder.sub(builder.add(cv, v), pms[p]))
                         a.store(L, 0, builder.add(builder.add(dsts[p], off), _I64(1)))
                         builder.store(_min(builder, dt, builder.load(accs[p]), L), accs[p])
                         t = L if t is None else _add(builder, dt, t, L)
