@@ -564,7 +564,7 @@ profiles:
     # fine-tunes. `gstereo reproduce --profile cpu --retrain` trains them again from the `sceneflow` recipe
     # (about 80 min on 2 cores); a recipe changed here no longer matches them, and they are trained instead.
     # the whole job from an empty results folder, as measured on the final tree (printed up front)
-    expected: {minutes: 9, minutes_without_real: 6.2, measured: "2026-12-21 on 2 idle cores (AMD EPYC, AVX2): 8 min 59 s / 6 min 11 s"}
+    expected: {minutes: 6.6, minutes_without_real: 4.3, measured: "2026-12-21 on 2 idle cores (AMD EPYC, AVX2): 6 min 37 s / 4 min 19 s"}
     shipped:
       iresnet: iresnet-tiny-source
       iresnet-gd-tr: iresnet-tiny-source-gd-tr
