@@ -6,11 +6,12 @@
 Per round, on one pair, in this process and in the CLI's order: read and decode the pair (the dataset
 class), draw the paper's KITTI hints (the run's config), guided SGM with the default parameters (its own
 stage times: the modulation plan, the right view's SGM from the shared census, the census of both
-images + the left Hamming cost, the left aggregation + WTA, the LR check / fill / filters), the metrics of every region, and the record entry written
-to disk atomically. OpenCV MODE_SGBM (5 paths) and MODE_HH (8 paths) run on the same grey pair in the same
+images + the left Hamming cost, the left aggregation + WTA, the LR check / fill / filters), the metrics
+of every region, and the record entry written to disk atomically. OpenCV MODE_SGBM (5 paths) and MODE_HH (8 paths) run on the same grey pair in the same
 rounds (blockSize 5, disp12MaxDiff 1, no uniqueness / speckle filter, as ``bench_sgm.py``). Best of
 ``--repeat`` per side, numba warmed up first. Prints the stage table and the end-to-end ratios (issue 21's
-bar: end to end <= 1.0x MODE_SGBM on 2 cores).
+bar: end to end <= 1.0x MODE_SGBM on 2 cores), and the SGM's own stages (plan to filters) against
+MODE_SGBM (its second bar: <= 0.6x).
 
 Then the memory floor of the two 8-path aggregations: the volume traffic their sweeps cannot avoid
 (``gstereo.sgm.aggregate._run``: per view, each of the two chains reads the cost volume once and the
@@ -151,6 +152,8 @@ def main(argv=None) -> None:
     print(f"ratio end to end / MODE_SGBM: {g / best['cv2 MODE_SGBM (5 paths)']:.2f} (bar: <= 1.00)")
     print(f"ratio end to end / MODE_HH:   {g / best['cv2 MODE_HH (8 paths)']:.2f}")
     st = stages["gstereo (as `gstereo run`)"]
+    alone = sum(st[k] for k in ("modulate", "right_view", "census_cost", "aggregate_wta", "refine"))
+    print(f"SGM alone (plan to filters) {alone:.3f} s: {alone / best['cv2 MODE_SGBM (5 paths)']:.2f}x MODE_SGBM (bar: <= 0.60)")
     aggregation = st["aggregate_wta"] + st["right_view"] - st["census_cost"]
     floor = 2 * memory_floor(s.left.shape[:2] + (a.disp,), cost_volume_dtype(pipe.params, cfg.k), a.repeat)
     at_floor = g - aggregation + floor

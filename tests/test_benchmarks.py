@@ -77,6 +77,8 @@ def test_bench_sgm_pipeline_runs_what_the_cli_runs(shared_data):
     floor = next(line for line in r.stdout.splitlines() if line.startswith("memory floor of the two aggregations"))
     assert 0 < float(floor.split(": ")[1].split(" s")[0])
     assert "end to end with both aggregations at that floor" in r.stdout
+    alone = next(line for line in r.stdout.splitlines() if line.startswith("SGM alone"))
+    assert 0 < float(alone.split(": ")[1].split("x")[0]) and "(bar: <= 0.60)" in alone
     bad = subprocess.run([sys.executable, str(script), "--data-root", "/nonexistent"], capture_output=True, text=True,
                          timeout=300)
     assert bad.returncode != 0 and bad.stderr.strip().splitlines() == [bad.stderr.strip()]

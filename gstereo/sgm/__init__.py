@@ -392,11 +392,10 @@ def _right_view(left, right, max_disp: int, plan: Optional[Modulation], params: 
     plan = right_view_plan(plan) if plan is not None else None
     bound = _guided_bound(params, plan.k if plan is not None else None)
     if census is None or params.census_border != "replicate":
-        census = _census(_flip(right), _flip(left), max_disp, params.census, params.census_border)
+        gray, _, cl, cr = _census(_flip(right), _flip(left), max_disp, params.census, params.census_border)
     else:
-        census = tuple(_flip(a) for a in (census[1], census[0], census[3], census[2]))
-    gray = census[0]
-    cost = _hamming(census[2], census[3], max_disp, out, plan, params.invalid_cost, params.census, params.census_border)
+        gray, cl, cr = _flip(census[1]), _flip(census[3]), _flip(census[2])
+    cost = _hamming(cl, cr, max_disp, out, plan, params.invalid_cost, params.census, params.census_border)
     if penalty_image is not None:
         gray = _flip(to_gray(penalty_image))
     return _flip(_disparities(cost, params, gray, bound, right=False)[0])

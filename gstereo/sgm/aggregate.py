@@ -104,7 +104,7 @@ def _p2_adaptive(gray, dirs, P1, P2, gamma, mode, out):
                 out[r, y, x] = _cast(np.rint(v) if mode == 1 else v, ref)
 
 
-WTA = SUMS  # a sweep writes its partial sum (STORE), adds it (ADD), or adds it and picks (WTA)
+WTA = -1  # a sweep writes its partial sum (STORE), adds it (ADD), or adds it and picks (WTA)
 
 
 @njit(cache=True, inline="always")
@@ -201,7 +201,7 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
                 srcs, dsts, pms, jumps = (s0, s1, s2, sh), (r0, r1, r2, rh), (p0, p1, p2_, ph), (j0, j1, j2, jh)
             else:
                 srcs, dsts, pms, jumps = (s0, sh, s0, s0), (r0, rh, r0, r0), (p0, ph, p0, p0), (j0, jh, j0, j0)
-            what = mode if mode != WTA or not packed else (KEYS if want_right else MINS)
+            what = mode if mode != WTA else (SUMS if not packed else KEYS if want_right else MINS)
             m0, m1, m2, m3, kb = chain_pixel(Bf, srcs, dsts, C, co, pms, jumps, P1, big, Sf, keys, s, idx, ndir + 1,
                                              what, nv, ahead)
             if d0 < D:  # the disparities past the last whole vector
