@@ -6,8 +6,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
+import itertools
 import json
 import numbers
 import platform
@@ -27,6 +29,7 @@ from . import hints as H
 from . import interrupt
 from . import metrics as M
 from .datasets import StereoSample, create_dataset, default_split
+from .datasets.ahead import read_ahead
 from .atomic import require_writable_dir
 from .errors import GStereoError
 from .networks import shipped
@@ -384,45 +387,49 @@ def run_split(
 
     batch = pipeline.batch_size
 
+    def read(i: int) -> Tuple[StereoSample, np.ndarray, np.ndarray]:
+        sample = dataset[i]
+        return (sample, *make_hints(sample, cfg))
+
     def body(advance: Callable[[], None]) -> None:
-        for start in range(0, n, batch):
-            chunk = []
-            for i in range(start, min(n, start + batch)):
-                sample = dataset[i]
-                md = _max_disp(sample, cfg, dataset)
-                check_pair_memory(cfg, pipeline, sample, md, batch)
-                pipeline.prepare(sample)
-                chunk.append((sample, *make_hints(sample, cfg), md))
-            t0 = time.perf_counter()
-            with interrupt.critical():  # Ctrl-C / SIGTERM wait for the pair: never inside a compiled kernel
-                preds = predict_chunk(pipeline, cfg, chunk)
-            dt = (time.perf_counter() - t0) / len(chunk)
-            for (sample, g, m, _), pred in zip(chunk, preds):
-                if pred.shape != sample.disp.shape:
-                    raise GStereoError(
-                        f"{cfg.model} returned {pred.shape} for a {sample.disp.shape} pair {sample.name}"
-                    )
-                c = M.evaluate_image(pred, sample.disp, sample.valid, thresholds, sample.noc, m)
-                scored = c["all"]["n"] > 0
-                if scored:
-                    counts.append(c)
-                else:  # nothing to score: named and counted, never averaged in as a result
-                    no_gt.append(sample.name)
-                    if score:
-                        warnings.warn(f"{sample.name}: no valid GT pixel, the pair is left out of the metrics")
-                entry = {
-                    "name": sample.name,
-                    "regions": {r: M.counts_to_metrics(v, thresholds) for r, v in c.items()},
-                    "hint_density": H.density(m),
-                    "hint_density_gt": H.density(m, sample.valid),
-                    "hints": int(m.sum()),
-                    "seconds": dt,
-                }
-                if scored or not score:
-                    per_image.append(entry)
-                if on_pair is not None:
-                    on_pair(entry, pred, sample, g, m)
-                advance()
+        with contextlib.closing(read_ahead(read, n)) as pairs:
+            for start in range(0, n, batch):
+                chunk = []
+                for sample, g, m in itertools.islice(pairs, batch):
+                    md = _max_disp(sample, cfg, dataset)
+                    check_pair_memory(cfg, pipeline, sample, md, batch)
+                    pipeline.prepare(sample)
+                    chunk.append((sample, g, m, md))
+                t0 = time.perf_counter()
+                with interrupt.critical():  # Ctrl-C / SIGTERM wait for the pair: never inside a compiled kernel
+                    preds = predict_chunk(pipeline, cfg, chunk)
+                dt = (time.perf_counter() - t0) / len(chunk)
+                for (sample, g, m, _), pred in zip(chunk, preds):
+                    if pred.shape != sample.disp.shape:
+                        raise GStereoError(
+                            f"{cfg.model} returned {pred.shape} for a {sample.disp.shape} pair {sample.name}"
+                        )
+                    c = M.evaluate_image(pred, sample.disp, sample.valid, thresholds, sample.noc, m)
+                    scored = c["all"]["n"] > 0
+                    if scored:
+                        counts.append(c)
+                    else:  # nothing to score: named and counted, never averaged in as a result
+                        no_gt.append(sample.name)
+                        if score:
+                            warnings.warn(f"{sample.name}: no valid GT pixel, the pair is left out of the metrics")
+                    entry = {
+                        "name": sample.name,
+                        "regions": {r: M.counts_to_metrics(v, thresholds) for r, v in c.items()},
+                        "hint_density": H.density(m),
+                        "hint_density_gt": H.density(m, sample.valid),
+                        "hints": int(m.sum()),
+                        "seconds": dt,
+                    }
+                    if scored or not score:
+                        per_image.append(entry)
+                    if on_pair is not None:
+                        on_pair(entry, pred, sample, g, m)
+                    advance()
 
     if progress:
         from rich.console import Console

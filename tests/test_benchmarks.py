@@ -62,14 +62,17 @@ def test_bench_psmnet_bad_input_is_one_line(args, message):
 
 
 def test_bench_sgm_pipeline_runs_what_the_cli_runs(shared_data):
-    """The end-to-end SGM benchmark times every stage of a guided `gstereo run` on a real KITTI frame and the
-    two OpenCV modes in the same rounds, then the aggregations' memory floor; a missing data root is one line."""
+    """The end-to-end SGM benchmark times the run's loop per image (copies of a real KITTI frame) and every
+    stage of a guided `gstereo run` on it, and the two OpenCV modes in the same rounds, then the aggregations'
+    memory floor; a missing data root is one line."""
     from tests.conftest import need
 
     script = BENCH / "bench_sgm_pipeline.py"
     r = subprocess.run([sys.executable, str(script), "--data-root", str(need(shared_data, "kitti2015")), "--repeat", "1",
-                        "--disp", "64"], capture_output=True, text=True, timeout=600)
+                        "--disp", "64", "--copies", "2"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
+    assert "end to end over 2 + 1 copies" in r.stdout
+    assert 0 < float(next(ln for ln in r.stdout.splitlines() if ln.startswith("gstereo run, per image")).split()[-2])
     stages = next(line for line in r.stdout.splitlines() if line.startswith("gstereo stages:"))
     for stage in ("read", "hints", "right_view", "census_cost", "aggregate_wta", "refine", "metrics", "record"):
         assert f"{stage} " in stages

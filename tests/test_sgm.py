@@ -82,6 +82,12 @@ class TestCensus:
             census_transform(np.zeros((5, 5, 3), np.uint8))
 
 
+def _keep_low_bits(codes: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """``codes`` (H, W) with row r cut to its low ``width[r]`` bits."""
+    mask = np.array([(1 << int(w)) - 1 for w in width.ravel()], dtype=np.uint64)[:, None]
+    return (codes.astype(np.uint64) & mask).astype(codes.dtype)
+
+
 class TestHamming:
     def test_feature_popcount(self):
         rng = np.random.default_rng(1)
@@ -96,15 +102,30 @@ class TestHamming:
 
     @pytest.mark.parametrize("codes", [np.uint32, np.uint64])
     def test_feature_vectors_and_tail_equal_the_definition(self, codes):
-        # D = 37: two 16-cost vectors and a scalar tail per pixel; codes with their top bits set
+        # D = 70: two 32-cost vectors and a scalar tail per pixel (x >= 63); row r's codes use
+        # r + 1 bytes (the kernel takes as many byte planes as a row needs), the last row all of them
         rng = np.random.default_rng(3)
-        cl, cr = (rng.integers(0, 2**63, (3, 50), dtype=np.uint64).astype(codes) * codes(2) + codes(1) for _ in range(2))
+        width = np.array([8, 16, 24, np.iinfo(codes).bits])[:, None]
+        cl, cr = (rng.integers(0, 2**63, (4, 80), dtype=np.uint64).astype(codes) * codes(2) + codes(1) for _ in range(2))
+        cl, cr = (_keep_low_bits(c, width) for c in (cl, cr))
         bits = np.vectorize(lambda v: bin(int(v)).count("1"))
-        for out in (None, np.empty((3, 50, 37), np.uint8)):
-            cost = hamming_cost(cl, cr, 37, out)
-            for x in (0, 20, 49):
-                want = bits(cl[:, x, None] ^ cr[:, np.maximum(x - np.arange(37), 0)])
+        for out in (None, np.empty((4, 80, 70), np.uint8)):
+            cost = hamming_cost(cl, cr, 70, out)
+            for x in (0, 20, 63, 64, 79):
+                want = bits(cl[:, x, None] ^ cr[:, np.maximum(x - np.arange(70), 0)])
                 np.testing.assert_array_equal(cost[:, x], want)
+
+    @pytest.mark.parametrize("codes", [np.uint32, np.uint64])
+    def test_feature_mirror_equals_the_flipped_swapped_pair(self, codes):
+        # the right view's volume from the codes as they are, guided, with rSGM's invalid cost and edge rows
+        rng = np.random.default_rng(4)
+        cl, cr = (rng.integers(0, 2**24, (5, 70), dtype=np.uint64).astype(codes) for _ in range(2))
+        hints = rng.uniform(0, 30, (5, 70)).astype(np.float32)
+        plan = modulation_plan(hints, rng.random((5, 70)) < 0.2, 10.0, 1.0)
+        for modulation, invalid, edge in ((None, None, 0), (plan, 12, 1)):
+            want = hamming_cost(np.ascontiguousarray(cr[:, ::-1]), np.ascontiguousarray(cl[:, ::-1]), 40, None,
+                                modulation, invalid, edge)
+            np.testing.assert_array_equal(hamming_cost(cl, cr, 40, None, modulation, invalid, edge, mirror=True), want)
 
     def test_feature_uint8_volume_equals_uint16(self):
         # one byte a cost where they fit (sgm's default: 24 bits x k = 10), guided rows included
@@ -382,7 +403,7 @@ def test_flip_mirrors_every_layout():
     rgb = rng.integers(0, 255, (5, 7, 3)).astype(np.uint8)
     for a in (rgb, rgb[:, 1:], rgb[..., 0], rng.random((5, 7)).astype(np.float32), rng.random((5, 7, 1)).astype(np.float32),
               rng.random((5, 7)), np.zeros((5, 7), bool), rng.integers(0, 9, (5, 7)).astype(np.uint16),
-              rng.integers(0, 2**32, (5, 7), dtype=np.uint64).astype(np.uint32)):  # census codes, the top bit too
+              rng.integers(0, 2**32, (5, 7), dtype=np.uint64).astype(np.uint32)):  # the top bit too
         f = _flip(a)
         assert f.dtype == a.dtype and f.flags.c_contiguous
         np.testing.assert_array_equal(f, a[:, ::-1])

@@ -88,3 +88,19 @@ def test_real_pair_threads(shared_data, two_threads):
     _same(one, two)
     _same(one, winner_takes_all(aggregate(cost, 7, p2, 8), True))
     assert 5 < float(np.median(one[0])) < 60  # a road scene, not a constant
+
+
+@pytest.mark.parametrize("env, want", [({}, "20000"), ({"GOMP_SPINCOUNT": "300000"}, "300000"),
+                                       ({"OMP_WAIT_POLICY": "active"}, None)])
+def test_openmp_idle_spin_is_short_unless_the_user_chose(env, want):
+    """``import gstereo`` shortens GNU OpenMP's idle spinning (read when OpenMP loads, so before
+    torch or a numba kernel), and leaves a user's own OpenMP wait settings alone."""
+    import os
+    import subprocess
+    import sys
+
+    base = {k: v for k, v in os.environ.items() if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
+    code = "import gstereo, os; print(os.environ.get('GOMP_SPINCOUNT'))"
+    out = subprocess.run([sys.executable, "-c", code], env={**base, **env}, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == str(want)

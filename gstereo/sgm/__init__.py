@@ -333,9 +333,10 @@ def _census(left, right, max_disp: int, window: Tuple[int, int], border: str):
     return gl, gr, census_transform(gl, window, border), census_transform(gr, window, border)
 
 
-def _hamming(cl, cr, max_disp: int, out, modulation, invalid_cost, window: Tuple[int, int], border: str) -> np.ndarray:
+def _hamming(cl, cr, max_disp: int, out, modulation, invalid_cost, window: Tuple[int, int], border: str,
+             mirror: bool = False) -> np.ndarray:
     edge_rows = window[0] // 2 if border == "wrap" else 0  # rSGM computes no census there
-    return hamming_cost(cl, cr, int(max_disp), out, modulation, invalid_cost, edge_rows)
+    return hamming_cost(cl, cr, int(max_disp), out, modulation, invalid_cost, edge_rows, mirror)
 
 
 def _cost_bound(params: SGMParams) -> float:
@@ -358,9 +359,8 @@ def cost_volume_dtype(params: SGMParams, k: Optional[float] = None) -> np.dtype:
 def _flip(a: np.ndarray) -> np.ndarray:
     """(H, W[, C]) mirrored left-right, C-contiguous: ``cv2.flip`` for images and maps (vectorised, unlike
     numpy's copy of a reversed view of a colour image), numpy for what OpenCV does not take."""
-    if a.dtype in (np.uint8, np.uint16, np.float32, np.uint32) and (a.ndim == 2 or (a.ndim == 3 and a.shape[2] in (3, 4))):
-        like = np.int32 if a.dtype == np.uint32 else a.dtype  # census codes: OpenCV moves them as int32, bit for bit
-        return cv2.flip(np.ascontiguousarray(a).view(like), 1).view(a.dtype)
+    if a.dtype in (np.uint8, np.uint16, np.float32) and (a.ndim == 2 or (a.ndim == 3 and a.shape[2] in (3, 4))):
+        return cv2.flip(np.ascontiguousarray(a), 1)
     return np.ascontiguousarray(a[:, ::-1])
 
 
@@ -391,11 +391,12 @@ def _right_view(left, right, max_disp: int, plan: Optional[Modulation], params: 
     bits of each window row reversed (replicated borders), which no Hamming distance sees."""
     plan = right_view_plan(plan) if plan is not None else None
     bound = _guided_bound(params, plan.k if plan is not None else None)
-    if census is None or params.census_border != "replicate":
-        gray, _, cl, cr = _census(_flip(right), _flip(left), max_disp, params.census, params.census_border)
+    mirror = census is not None and params.census_border == "replicate"
+    if mirror:  # the Hamming kernel reads the codes mirrored
+        gray, cl, cr = _flip(census[1]), census[2], census[3]
     else:
-        gray, cl, cr = _flip(census[1]), _flip(census[3]), _flip(census[2])
-    cost = _hamming(cl, cr, max_disp, out, plan, params.invalid_cost, params.census, params.census_border)
+        gray, _, cl, cr = _census(_flip(right), _flip(left), max_disp, params.census, params.census_border)
+    cost = _hamming(cl, cr, max_disp, out, plan, params.invalid_cost, params.census, params.census_border, mirror)
     if penalty_image is not None:
         gray = _flip(to_gray(penalty_image))
     return _flip(_disparities(cost, params, gray, bound, right=False)[0])

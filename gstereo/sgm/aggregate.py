@@ -34,7 +34,7 @@ from .wta import wta_pixel, wta_pixel_keys, wta_pixel_min
 # Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
 # kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
 # recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
-KERNEL_SOURCES = {"simd.py": "3c538afc52f18979", "wta.py": "e82b1f2ade4005b3"}
+KERNEL_SOURCES = {"simd.py": "05e5518df9a028e4", "wta.py": "e82b1f2ade4005b3"}
 
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
@@ -84,24 +84,35 @@ def _cast_impl(v, like):
     return lambda v, like: to(v)
 
 
+@njit(cache=True, inline="always")
+def _p2_pixel(i, ip, P1, P2, gamma, mode, ref):
+    """P2 at a pixel of intensity ``i`` whose predecessor has ``ip`` (``mode`` as :func:`_p2_adaptive`)."""
+    if mode == 2:
+        t = np.trunc(np.float32(P2) - np.float32(gamma) * np.float32(abs(np.int32(i) - np.int32(ip))))
+        return _cast(max(np.float32(P1), t), ref)
+    v = max(P1, P2 - gamma * abs(float(i) - float(ip)))
+    return _cast(np.rint(v) if mode == 1 else v, ref)
+
+
 @njit(cache=True, parallel=True)
 def _p2_adaptive(gray, dirs, P1, P2, gamma, mode, out):
-    """``mode`` as :func:`rounding_mode`; 2 computes in float32 and truncates before the floor."""
+    """``mode`` as :func:`rounding_mode`; 2 computes in float32 and truncates before the floor.
+    The columns whose predecessor is inside the row run as one contiguous (vectorised) loop."""
     H, W = gray.shape
     ref = out[0, 0, 0]
-    g32, a32, f32 = np.float32(P2), np.float32(gamma), np.float32(P1)
     for r in prange(8):  # one direction per thread at a time
         dy, dx = dirs[r, 0], dirs[r, 1]
+        x0, x1 = min(max(dx, 0), W), max(W + min(dx, 0), 0)  # x - dx in [0, W) for x in [x0, x1)
         for y in range(H):
             yp = min(max(y - dy, 0), H - 1)  # the border replicates (its P2 is never used)
-            for x in range(W):
-                xp = min(max(x - dx, 0), W - 1)
-                if mode == 2:
-                    t = np.trunc(g32 - a32 * np.float32(abs(np.int32(gray[y, x]) - np.int32(gray[yp, xp]))))
-                    out[r, y, x] = _cast(max(f32, t), ref)
-                    continue
-                v = max(P1, P2 - gamma * abs(float(gray[y, x]) - float(gray[yp, xp])))
-                out[r, y, x] = _cast(np.rint(v) if mode == 1 else v, ref)
+            row, prev, o = gray[y], gray[yp], out[r, y]
+            if x1 > x0:
+                cur, pre, dst = row[x0:x1], prev[x0 - dx:x1 - dx], o[x0:x1]
+                for x in range(np.uint64(x1 - x0)):
+                    dst[x] = _p2_pixel(cur[x], pre[x], P1, P2, gamma, mode, ref)
+            for b in range(2):  # the border columns
+                for x in range(0, x0) if b == 0 else range(max(x1, x0), W):
+                    o[x] = _p2_pixel(row[x], prev[min(max(x - dx, 0), W - 1)], P1, P2, gamma, mode, ref)
 
 
 WTA = -1  # a sweep writes its partial sum (STORE), adds it (ADD), or adds it and picks (WTA)

@@ -9,12 +9,12 @@ from numba import njit, prange
 
 from ..errors import GStereoError
 from .modulate import Modulation, apply_row, rounding_mode
-from .simd import hamming_vectors
+from .simd import hamming_planes
 
 # Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
 # kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
 # recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
-KERNEL_SOURCES = {"modulate.py": "8a92862a00a2fb1c", "simd.py": "3c538afc52f18979"}
+KERNEL_SOURCES = {"modulate.py": "8a92862a00a2fb1c", "simd.py": "05e5518df9a028e4"}
 
 _M1 = np.uint64(0x5555555555555555)
 _M2 = np.uint64(0x3333333333333333)
@@ -33,24 +33,39 @@ def popcount64(v: np.uint64) -> np.uint64:
 
 
 @njit(cache=True, parallel=True)
-def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, mode, imax):
+def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, mode, imax, mirror):
     H, W = cl.shape
     guided = index.shape[0] > 0
     flat = out.reshape(-1)
+    nbytes = cl.itemsize
     for y in prange(H):
         # rev[W - 1 - x + d] = R[y, x - d]: contiguous in d, so the popcounts vectorise;
-        # unsigned indices skip numba's negative-index wraparound (which forces gathers)
+        # unsigned indices skip numba's negative-index wraparound (which forces gathers).
+        # Mirrored, R is the flipped ``cl``: rev is ``cl``'s row as it is. ``planes``: rev's
+        # codes byte by byte, as many bytes as this row's codes use (both images').
         rev = np.empty(W, cl.dtype)
+        used = np.uint64(0)
         for x in range(W):
-            rev[np.uint64(W - 1 - x)] = cr[y, x]
+            if mirror:
+                rev[x] = cl[y, x]
+            else:
+                rev[np.uint64(W - 1 - x)] = cr[y, x]
+            used |= np.uint64(cl[y, x] | cr[y, x])
+        count = 1
+        while count < nbytes and used >> np.uint64(8 * count) != 0:
+            count += 1
+        planes = np.empty(count * W, np.uint8)
+        for j in range(count):
+            for x in range(W):
+                planes[j * W + x] = np.uint8((rev[x] >> (8 * j)) & 0xFF)
         computed = edge_rows <= y < H - edge_rows
         for x in range(W):
-            a = cl[y, x]
+            a = cr[y, np.uint64(W - 1 - x)] if mirror else cl[y, x]
             n = min(D, x + 1) if computed else 0
             b = W - 1 - x
-            nv = n // 16
-            hamming_vectors(a, rev, np.uint64(b), flat, np.uint64((y * W + x) * D), nv)
-            for d in range(nv * 16, n):
+            nv = n // 32
+            hamming_planes(a, planes, np.uint64(b), np.uint64(W), np.uint64(count), flat, np.uint64((y * W + x) * D), nv)
+            for d in range(nv * 32, n):
                 out[y, x, d] = np.uint16(popcount64(np.uint64(a ^ rev[np.uint64(b + d)])))
             edge = out[y, x, n - 1] if invalid < 0 else np.uint16(invalid)
             for d in range(n, D):
@@ -64,6 +79,7 @@ def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, mode, imax
 def hamming_cost(
     census_left: np.ndarray, census_right: np.ndarray, max_disp: int, out: Optional[np.ndarray] = None,
     modulation: Optional[Modulation] = None, invalid_cost: Optional[int] = None, edge_rows: int = 0,
+    mirror: bool = False,
 ) -> np.ndarray:
     """Census Hamming cost volume.
 
@@ -79,6 +95,9 @@ def hamming_cost(
             repeats the cost of the largest visible disparity.
         edge_rows: with ``invalid_cost``, that many rows at the top and at the bottom cost
             ``invalid_cost`` everywhere (rSGM: the 2 rows where its 5x5 census is not computed).
+        mirror: the volume of the mirrored, swapped pair (the right image as reference, flipped
+            left-right) from the codes as they are: ``hamming_cost(flip(census_right), flip(census_left))``
+            without the two flips (``modulation`` then on the mirrored grid).
 
     Returns:
         (H, W, D) uint16 (or ``out``'s dtype) cost ``C[y, x, d] = popcount(L[y, x] ^ R[y, x - d])``. Where ``x - d < 0``
@@ -105,11 +124,12 @@ def hamming_cost(
         raise GStereoError(f"invalid_cost {invalid_cost} does not fit a {out.dtype} cost volume")
     if modulation is None:
         return _hamming(census_left, census_right, int(max_disp), out, _NO_INDEX, _NO_BASE, _NO_WIN, np.float32(1),
-                       invalid, edge_rows, 0, np.float32(imax))
+                       invalid, edge_rows, 0, np.float32(imax), bool(mirror))
     if modulation.index.shape != census_left.shape:
         raise GStereoError(f"modulation for {modulation.index.shape} does not match the census codes {census_left.shape}")
     return _hamming(census_left, census_right, int(max_disp), out, modulation.index, modulation.base, modulation.win,
-                    modulation.k, invalid, edge_rows, rounding_mode(modulation.rounding, True), np.float32(imax))
+                    modulation.k, invalid, edge_rows, rounding_mode(modulation.rounding, True), np.float32(imax),
+                    bool(mirror))
 
 
 _NO_INDEX, _NO_BASE, _NO_WIN = np.empty((0, 0), np.int32), np.empty(0, np.int64), np.empty((0, 1), np.float32)

@@ -233,27 +233,37 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
 
 
 @intrinsic
-def hamming_vectors(typingctx, a, rev, b, out, o, n):
-    """``out[o + d] = popcount(a ^ rev[b + d])`` for the first ``n * 16`` d (census codes ``a``
-    and ``rev`` of one dtype, uint32 or uint64; ``out`` uint8 or uint16): 16 costs a vector, LLVM's
-    population count (``vpshufb`` nibble tables on AVX2)."""
-    if rev.dtype not in (types.uint32, types.uint64) or out.dtype not in (types.uint8, types.uint16):
+def hamming_planes(typingctx, a, planes, b, stride, count, out, o, n):
+    """``out[o + d] = sum over j < count of popcount(byte j of a ^ planes[j * stride + b + d])`` for
+    the first ``n * 32`` d: the Hamming distance of census code ``a`` (uint32 or uint64) and the
+    codes whose bytes ``planes`` (uint8) holds plane by plane, ``count`` planes (the codes' bytes
+    that are not all zero). 32 one-byte popcounts a vector (``vpshufb`` nibble tables on AVX2) and
+    no widening: a 24-bit census costs 3 of them per 32 disparities, where 32-bit lanes took 4 times
+    the work. ``out`` uint8 or uint16."""
+    if planes.dtype != types.uint8 or out.dtype not in (types.uint8, types.uint16) or a not in (types.uint32, types.uint64):
         return None
-    ct, lanes = rev.dtype, 16
+    lanes = 32
 
     def codegen(context, builder, sig, args):
         ty = sig.args
         v = _Vectors(context, builder, sig, args, lanes)
-        code = ir.VectorType(context.get_value_type(ct), lanes)
+        byte = ir.VectorType(ir.IntType(8), lanes)
         cost = ir.VectorType(context.get_value_type(out.dtype), lanes)
-        av = _splat(builder, code, context.cast(builder, args[0], ty[0], ct))
-        b_, o_, count = (context.cast(builder, args[i], ty[i], types.intp) for i in (2, 4, 5))
-        ctpop = cgutils.get_or_insert_function(builder.module, ir.FunctionType(code, [code]),
-                                               f"llvm.ctpop.v{lanes}i{ct.bitwidth}")
-        with cgutils.for_range(builder, count) as loop:
-            off = builder.mul(loop.index, _I64(lanes))
-            bits = builder.call(ctpop, [builder.xor(av, v.load(1, builder.add(b_, off)))])
-            v.store(builder.trunc(bits, cost), 3, builder.add(o_, off))
+        code = context.cast(builder, args[0], ty[0], types.uint64)
+        b_, s_, k_, o_, nv = (context.cast(builder, args[i], ty[i], types.intp) for i in (2, 3, 4, 6, 7))
+        ctpop = cgutils.get_or_insert_function(builder.module, ir.FunctionType(byte, [byte]), "llvm.ctpop.v32i8")
+        split = [_splat(builder, byte, builder.trunc(builder.lshr(code, _I64(8 * j)), ir.IntType(8)))
+                 for j in range(a.bitwidth // 8)]
+        for k in range(1, len(split) + 1):  # one loop per plane count: no test inside
+            with builder.if_then(builder.icmp_unsigned("==", k_, _I64(k))):
+                with cgutils.for_range(builder, nv) as loop:
+                    off = builder.mul(loop.index, _I64(lanes))
+                    at = builder.add(b_, off)
+                    acc = None
+                    for j in range(k):
+                        bits = builder.call(ctpop, [builder.xor(split[j], v.load(1, builder.add(at, builder.mul(s_, _I64(j)))))])
+                        acc = bits if acc is None else builder.add(acc, bits)
+                    v.store(acc if out.dtype == types.uint8 else builder.zext(acc, cost), 5, builder.add(o_, off))
         return context.get_dummy_value()
 
-    return types.void(a, rev, b, out, o, n), codegen
+    return types.void(a, planes, b, stride, count, out, o, n), codegen
