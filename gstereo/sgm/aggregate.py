@@ -110,9 +110,10 @@ def _p2_adaptive(gray, dirs, P1, P2, gamma, mode, out):
                 cur, pre, dst = row[x0:x1], prev[x0 - dx:x1 - dx], o[x0:x1]
                 for x in range(np.uint64(x1 - x0)):
                     dst[x] = _p2_pixel(cur[x], pre[x], P1, P2, gamma, mode, ref)
-            for b in range(2):  # the border columns
-                for x in range(0, x0) if b == 0 else range(max(x1, x0), W):
-                    o[x] = _p2_pixel(row[x], prev[min(max(x - dx, 0), W - 1)], P1, P2, gamma, mode, ref)
+            for x in range(x0):  # the border columns: the predecessor clamped to the row's ends
+                o[x] = _p2_pixel(row[x], prev[0], P1, P2, gamma, mode, ref)
+            for x in range(max(x1, x0), W):
+                o[x] = _p2_pixel(row[x], prev[W - 1], P1, P2, gamma, mode, ref)
 
 
 WTA = -1  # a sweep writes its partial sum (STORE), adds it (ADD), or adds it and picks (WTA)

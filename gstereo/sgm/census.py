@@ -62,8 +62,8 @@ def census_transform(gray: np.ndarray, window: Tuple[int, int] = (5, 5), border:
             neighbouring row as rSGM's SSE census does (it walks the image as one stream).
 
     Returns:
-        (H, W) uint32 for windows of at most 32 neighbours (5x5: 24), else uint64 (the Hamming
-        cost of 32-bit codes takes half the SIMD work); bit ``i`` (row-major order over the window
+        (H, W) uint32 for windows of at most 32 neighbours (5x5: 24), else uint64 (half the
+        lanes and memory of 64-bit codes); bit ``i`` (row-major order over the window
         without its centre, the first neighbour in the highest bit) is 1 where that neighbour is
         darker than the centre.
         Rows above and below the image replicate the border.
