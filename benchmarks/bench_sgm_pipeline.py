@@ -49,7 +49,7 @@ from gstereo.atomic import atomic_write_text
 from gstereo.errors import GStereoError
 from gstereo.evaluate import RunConfig, build_dataset, build_pipeline, make_hints, run_split
 from gstereo.sgm import cost_volume_dtype, sgm
-from gstereo.sgm.aggregate import aligned_empty
+from gstereo.sgm.workspace import aligned_empty
 
 KITTI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "kitti2015"
 STAGES = ("read", "hints", "modulate", "right_view", "census_cost", "aggregate_wta", "refine", "metrics", "record")

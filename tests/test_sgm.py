@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import cv2
@@ -17,7 +18,8 @@ from gstereo.sgm import (
     SGMParams, aggregate, aggregate_numpy, aggregate_wta, census_transform, fill_invalid, hamming_cost,
     lr_check, modulate_cost, modulation_plan, p2_maps, sgm, sgm_from_cost, winner_takes_all,
 )
-from gstereo.sgm.aggregate import aligned_empty
+from gstereo.sgm import workspace
+from gstereo.sgm.workspace import aligned_empty
 from tests.conftest import need
 
 
@@ -195,6 +197,43 @@ class TestAggregate:
             a = aligned_empty(shape, dtype, align, lead)
             assert a.shape == shape and a.dtype == dtype and a.flags.c_contiguous
             assert (a.ctypes.data + lead * a.itemsize) % align == 0
+
+    def test_workspace_buffer_is_reused_per_key_and_thread(self):
+        a = workspace.buffer("t", (4, 5), np.uint16, 32, 1)
+        assert workspace.buffer("t", (4, 5), np.uint16, 32, 1) is a
+        assert (a.ctypes.data + a.itemsize) % 32 == 0
+        b = workspace.buffer("t", (4, 6), np.uint16, 32, 1)
+        assert b is not a and b.shape == (4, 6)
+        seen = []
+        t = threading.Thread(target=lambda: seen.append(workspace.buffer("t", (4, 6), np.uint16, 32, 1)))
+        t.start(); t.join()
+        assert seen[0] is not b
+        workspace.clear()
+        assert workspace.buffer("t", (4, 6), np.uint16, 32, 1) is not b
+
+    def test_p2_maps_into_out(self):
+        rng = np.random.default_rng(4)
+        gray = rng.integers(0, 256, (9, 13)).astype(np.uint8)
+        for g in (gray, None):
+            out = np.full((8, 9, 13), 7, np.uint16)
+            assert p2_maps(g, (9, 13), 5, 40, 0.7, np.uint16, out=out) is out
+            np.testing.assert_array_equal(out, p2_maps(g, (9, 13), 5, 40, 0.7, np.uint16))
+        with pytest.raises(GStereoError, match="out must be"):
+            p2_maps(gray, (9, 13), 5, 40, 0.7, np.uint16, out=np.empty((8, 9, 13), np.float32))
+
+    @pytest.mark.parametrize("paths", [4, 8])
+    def test_sweeps_on_reused_scratch_repeat(self, paths):
+        # the sweeps' scratch and minima are this thread's, reused: each call starts them afresh
+        rng = np.random.default_rng(5)
+        a, b = (rng.integers(0, 40, (11, 37, 19)).astype(np.uint8) for _ in range(2))
+        p2 = p2_maps(rng.integers(0, 256, (11, 37)).astype(np.uint8), a.shape[:2], 5, 40, 0.7, np.uint16)
+        first = aggregate_wta(a, 5, p2, paths)
+        aggregate_wta(b, 5, p2, paths)
+        aggregate(b, 5, p2, paths)
+        again = aggregate_wta(a, 5, p2, paths)
+        for x, y in zip(first, again):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(aggregate(a, 5, p2, paths), aggregate_numpy(a, 5, p2, paths))
 
     def test_numba_equals_numpy_float32(self):
         rng = np.random.default_rng(3)

@@ -7,7 +7,8 @@ aggregation -> WTA + sub-pixel -> left-right check -> fill -> median. One file p
 - :mod:`.aggregate` path aggregation (numba, with a numpy oracle),
 - :mod:`.wta` winner-takes-all, sub-pixel parabola or equiangular fit, uniqueness test,
   right-view disparity from the same volume,
-- :mod:`.refine` left-right check and background filling.
+- :mod:`.refine` left-right check and background filling,
+- :mod:`.workspace` the arrays each thread reuses from one call to the next.
 
 Guidance survives the post-processing: by default the right-view map of the LR check comes from
 its own SGM, guided by the hints moved to the right view (:func:`right_view_disparity`), and
@@ -17,15 +18,15 @@ pixels that agree with their nearest hint (up to 6 px away) pass the check
 reference (``benchmarks/bench_rsgm_reference.py``).
 
 The hot loops are numba ``@njit(cache=True)`` (the first call compiles, then they are cached).
-Each thread keeps the two volumes of its last call (cost and forward sum, about 240 MB at
-375x1242 with D=128) for the next call of the same size: fresh arrays of that size would cost page
-faults on every call (``benchmarks/bench_sgm.py``). :func:`clear_workspace` frees them.
+Each thread keeps the arrays of its last call (:mod:`.workspace`: the cost and forward sum
+volumes, about 240 MB at 375x1242 with D=128, the P2 maps and the sweeps' scratch, 13 MB) for the
+next call of the same size: fresh arrays of that size would cost page faults on every call
+(``benchmarks/bench_sgm.py``). :func:`clear_workspace` frees them.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import threading
 import time
 from dataclasses import dataclass
 from typing import Dict, Optional, Tuple
@@ -37,13 +38,15 @@ from ..errors import GStereoError
 from ..hints import check_hints
 from ..warp import hints_to_right
 from .aggregate import (
-    _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, aligned_empty, p2_maps, sum_dtype,
+    _fits_uint16, aggregate, aggregate_halves, aggregate_numpy, aggregate_wta, p2_maps, sum_dtype,
 )
 from .census import BORDERS, census_transform
 from .cost import hamming_cost
 from .modulate import ROUNDINGS, Modulation, modulate_cost, modulation_plan, right_view_plan
 from .refine import agrees_with_hints, fill_invalid, lr_check
 from .wta import FITS, winner_takes_all
+from .workspace import buffer
+from .workspace import clear as clear_workspace
 
 
 RIGHT_VIEWS = ("own", "shared")
@@ -176,24 +179,6 @@ def preset_params(name: Optional[str] = None, **overrides) -> SGMParams:
     return SGMParams(**{**PRESETS.get(name or "default", {}), **overrides})
 
 
-_WORKSPACE = threading.local()
-
-
-def _buffer(name: str, shape: Tuple[int, ...], dtype) -> np.ndarray:
-    """A per-thread scratch array reused across calls of the same shape and dtype."""
-    buf = getattr(_WORKSPACE, name, None)
-    if buf is None or buf.shape != tuple(shape) or buf.dtype != dtype:
-        setattr(_WORKSPACE, name, None)  # free the old one before allocating
-        buf = aligned_empty(shape, dtype)
-        setattr(_WORKSPACE, name, buf)
-    return buf
-
-
-def clear_workspace() -> None:
-    """Free this thread's reused SGM volumes."""
-    _WORKSPACE.__dict__.clear()
-
-
 def to_gray(img: np.ndarray) -> np.ndarray:
     """(H, W, 3) uint8 RGB or (H, W) gray -> (H, W) uint8 gray."""
     if img.ndim == 3 and img.shape[2] == 3:
@@ -227,13 +212,13 @@ def _disparities(
     floor = params.P1 if params.p2_min is None else params.p2_min
     sums = sum_dtype(vol.dtype)
     p2 = p2_maps(gray if params.adaptive_p2 else None, vol.shape[:2], floor, params.P2, params.p2_gamma, sums,
-                 params.p2_rounding)
-    A = _buffer("sum_a", vol.shape, sums)
+                 params.p2_rounding, buffer("p2", (8,) + vol.shape[:2], sums))
+    A = buffer("sum_a", vol.shape, sums)
     if params.subpixel_fit == "parabola" and params.uniqueness >= 1 and not (params.wta_visible or params.wta_drop_zero):
         # The WTA fused into the path sweeps (the two path chains run on two threads; one volume
         # less to write and read back); the general WTA below serves the other sub-pixel fits.
         return aggregate_wta(vol, params.P1, p2, params.paths, params.subpixel, vmax, A, right)
-    A, B = aggregate_halves(vol, params.P1, p2, params.paths, vmax, (A, _buffer("sum_b", vol.shape, sums)))
+    A, B = aggregate_halves(vol, params.P1, p2, params.paths, vmax, (A, buffer("sum_b", vol.shape, sums)))
     return winner_takes_all(A, params.subpixel, B, params.subpixel_fit, params.uniqueness, params.wta_visible,
                             params.wta_drop_zero)
 
@@ -435,7 +420,7 @@ def sgm(
     guided = hints is not None and hint_mask is not None and bool(hint_mask.any())
     bound = _guided_bound(params, k if guided else None)
     dtype = cost_volume_dtype(params, k if guided else None)  # both views' volume
-    buf = _buffer("cost", (H, W, int(max_disp)), dtype) if 2 <= int(max_disp) <= W else None
+    buf = buffer("cost", (H, W, int(max_disp)), dtype) if 2 <= int(max_disp) <= W else None
     if guided:
         check_hints(hints, hint_mask, (H, W))
         hint_mask = hint_mask.astype(bool, copy=False)

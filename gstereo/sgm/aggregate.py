@@ -29,44 +29,40 @@ from numba.np.numpy_support import as_dtype
 from ..errors import GStereoError
 from .modulate import rounding_mode
 from .simd import ADD, KEYS, MINS, STORE, SUMS, chain_pixel, lanes
-from .wta import wta_pixel, wta_pixel_keys, wta_pixel_min
+from .workspace import aligned_empty, buffer
+from .wta import wta_pixel, wta_winner
 
 # Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
 # kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
 # recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
-KERNEL_SOURCES = {"simd.py": "05e5518df9a028e4", "wta.py": "e82b1f2ade4005b3"}
+KERNEL_SOURCES = {"simd.py": "1cc22ad5fc99ad37", "wta.py": "e4c2c3eb787ff5a7"}
 
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
 
 
-def aligned_empty(shape, dtype, align: int = 64, lead: int = 0) -> np.ndarray:
-    """``np.empty(shape, dtype)`` (C-contiguous) whose flat element ``lead`` starts an ``align``-byte
-    boundary. NumPy puts large arrays 16 bytes past a page, so every other 32-byte SIMD access of
-    a (H, W, 128) uint16 volume would straddle two cache lines, which slows the sweeps."""
-    dt = np.dtype(dtype)
-    n = int(np.prod(shape))
-    raw = np.empty(n + lead + align // dt.itemsize, dt)
-    off = ((-(raw.ctypes.data + lead * dt.itemsize)) % align) // dt.itemsize
-    return raw[off : off + n].reshape(shape)
-
-
 def p2_maps(
     gray: Optional[np.ndarray], shape, P1: float, P2: float, gamma: float, dtype, rounding: str = "nearest",
+    out: Optional[np.ndarray] = None,
 ) -> np.ndarray:
     """Per-pixel, per-direction P2: ``max(P1, P2 - gamma * |I(p) - I(p - r)|)`` (rSGM's
     gradient-adaptive form), or the constant ``P2`` when ``gray`` is None.
 
     ``rounding`` (integer dtypes): ``nearest`` (half to even) or ``trunc``, rSGM's executed
     ``(sint32)(gamma - alpha * |dI|)`` in float32, truncated before the floor ``P1`` applies.
-    Returns: (8, H, W) of ``dtype``, ordered as :data:`DIRECTIONS`.
+    Returns: (8, H, W) of ``dtype``, ordered as :data:`DIRECTIONS` (``out`` when given: a C-contiguous
+    array of that shape and dtype to write into).
     """
     H, W = shape
+    if out is None:
+        out = np.empty((8, H, W), dtype)
+    elif out.shape != (8, H, W) or out.dtype != np.dtype(dtype) or not out.flags.c_contiguous:
+        raise GStereoError(f"out must be C-contiguous {(8, H, W)} {np.dtype(dtype)}, got {out.shape} {out.dtype}")
     if gray is None:
-        return np.full((8, H, W), P2, dtype=dtype)
+        out[...] = P2
+        return out
     if gray.shape != (H, W):
         raise GStereoError(f"gray {gray.shape} does not match {(H, W)}")
-    out = np.empty((8, H, W), dtype)
     mode = rounding_mode(rounding, bool(np.issubdtype(dtype, np.integer)))
     _p2_adaptive(np.ascontiguousarray(gray), np.array(DIRECTIONS), float(P1), float(P2), float(gamma), mode, out)
     return out
@@ -162,16 +158,17 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     every column before the first row, hold zeros and minimum 0: a path's first pixel then gets
     ``L = C`` from the recurrence, with no test in the pixel loop. ``M`` (2, K, W + 2): the minima
     of the paths from the previous row (the horizontal one's is carried along the row). WTA:
-    uint16 sums (``packed``) go through :func:`wta_pixel_min` (no right view; the minimum found as
-    the sums are written) or :func:`wta_pixel_keys` (``idx`` = arange(D) uint32), float32 ones
-    through :func:`wta_pixel`. The arrays those take
-    are allocated here, not views of one shared array: a call passing an array updates its
-    refcount atomically, and two threads updating the same count serialise on its cache line
-    (``benchmarks/bench_kernels.py`` on two threads shows it). Elsewhere arrays are
-    indexed directly, with no helper calls or views in the pixel loop. A pixel's paths and their
-    sum are one pass of :func:`.simd.chain_pixel` over the whole vectors of disparities (the cost
-    loaded once for all paths, the new costs summed in registers), the rest :func:`_path_tail`
-    and the scalar sum after it.
+    uint16 sums (``packed``) have their winner found as they are written (no right view: the lowest
+    sum and its smallest d; with it: keys ``sum << 16 | d``, ``idx`` = arange(D) uint32, whose
+    minima the right view's pixels take here), the left disparity from :func:`wta_winner`, which
+    takes scalars; float32 ones go through :func:`wta_pixel`. Its arrays are allocated here, not
+    views of one shared array: a call passing an array updates its refcount atomically (a full
+    memory barrier, which waits for the sweep's pending stores), and two threads updating the same
+    count serialise on its cache line (``benchmarks/bench_kernels.py`` on two threads shows it).
+    Elsewhere arrays are indexed directly, with no helper calls or views in the pixel loop. A
+    pixel's paths and their sum are one pass of :func:`.simd.chain_pixel` over the whole vectors
+    of disparities (the cost loaded once for all paths, the new costs summed in registers), the
+    rest :func:`_path_tail` and the scalar sum after it.
     """
     H, W, D = cost.shape
     K = ndir + 1
@@ -181,6 +178,7 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     one = np.uint64(1)
     s, keys = np.empty(D, S.dtype), np.empty(D, np.uint32)
     best_q, arg_q, key_q = np.empty(W, S.dtype), np.zeros(W, np.int32), np.empty(W, np.uint32)
+    pr = np.empty((K, W), p2.dtype)  # the row's P2 of the chain's paths, in path order
     nv = D // lanes(Bf)
     d0 = nv * lanes(Bf)
     for i in range(i0, i1):
@@ -190,6 +188,13 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
             best_q[:] = top
             key_q[:] = 0xFFFFFFFF
         ph = M[cur, ndir, 0 if forward else W + 1]  # the horizontal predecessor's minimum, carried along the row
+        # The P2 of this row, copied at once: read pixel by pixel, four planes of the maps are slow
+        # streams (2 bytes a pixel) beside the sweep's fast ones, which the hardware prefetcher
+        # leaves alone; each new cache line of them then waited on memory.
+        for j in range(K):
+            plane = hdir if j == ndir else base + j
+            for x in range(W):
+                pr[j, x] = p2[plane, y, x]
         for t in range(W):
             x = t if forward else W - 1 - t
             ahead = np.uint64((y * W + min(max(x + 4 * step, 0), W - 1)) * D)  # 4 pixels on
@@ -202,14 +207,14 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
             s0 = np.uint64((prv * K * Wp + c) * Dp)
             sh = np.uint64(((cur * K + ndir) * Wp + (0 if t == 0 else 1 + (t - 1) % 2)) * Dp)
             p0 = M[prv, 0, c]
-            j0, jh = _cast(p0 + p2[base, y, x], P1), _cast(ph + p2[hdir, y, x], P1)
+            j0, jh = _cast(p0 + pr[0, x], P1), _cast(ph + pr[ndir, x], P1)
             if ndir == 3:
                 r1 = np.uint64(((cur * K + 1) * Wp + c) * Dp)
                 r2 = np.uint64(((cur * K + 2) * Wp + c) * Dp)
                 s1 = np.uint64(((prv * K + 1) * Wp + c - 1) * Dp)
                 s2 = np.uint64(((prv * K + 2) * Wp + c + 1) * Dp)
                 p1, p2_ = M[prv, 1, c - 1], M[prv, 2, c + 1]
-                j1, j2 = _cast(p1 + p2[base + 1, y, x], P1), _cast(p2_ + p2[base + 2, y, x], P1)
+                j1, j2 = _cast(p1 + pr[1, x], P1), _cast(p2_ + pr[2, x], P1)
                 srcs, dsts, pms, jumps = (s0, s1, s2, sh), (r0, r1, r2, rh), (p0, p1, p2_, ph), (j0, j1, j2, jh)
             else:
                 srcs, dsts, pms, jumps = (s0, sh, s0, s0), (r0, rh, r0, r0), (p0, ph, p0, p0), (j0, jh, j0, j0)
@@ -244,10 +249,17 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
                     if packed and np.uint32(v) < kb >> np.uint32(16):  # MINS: a lower sum, so a larger d
                         kb = np.uint32((np.uint32(v) << np.uint32(16)) | np.uint32(k))
             if mode == WTA:
-                if packed and not want_right:
-                    left[y, x] = wta_pixel_min(s, kb, subpixel)
-                elif packed:
-                    left[y, x] = wta_pixel_keys(keys, kb, x, W, key_q, subpixel, want_right)
+                if packed:
+                    bd = np.int64(kb & np.uint32(0xFFFF))
+                    lo, hi = max(bd - 1, 0), min(bd + 1, D - 1)
+                    if want_right:  # each right pixel's lowest key (cost, then d) over the left pixels that see it
+                        for d in range(min(D, x + 1)):
+                            q = np.uint64(W - 1 - x + d)  # unsigned: no wraparound code, contiguous SIMD access
+                            key_q[q] = min(key_q[q], keys[d])
+                        a, c = keys[lo] >> np.uint32(16), keys[hi] >> np.uint32(16)
+                    else:
+                        a, c = s[lo], s[hi]
+                    left[y, x] = wta_winner(kb, a, c, D, subpixel)
                 else:
                     left[y, x] = wta_pixel(s, x, W, best_q, arg_q, subpixel, not forward, want_right)
         if mode == WTA and want_right:
@@ -316,23 +328,26 @@ def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel, want_right=Tru
     half of the rows into ``S1`` (forward: the top ``ceil(H / 2)``, backward: the others), then,
     after the join between the two :func:`_chains` calls, goes on over the other half, where
     the other chain's sum waits, with ``mode`` (ADD or WTA). Without ``split`` each chain
-    stores its sum over all rows, into ``S1`` and ``S2``. Scratch (fresh each call, kept by
-    the chains between their two calls): per chain a 2 x (ndir + 1) x (W + 2) x (D + 2, rounded up to 16) buffer
-    of the sums' dtype (2.9 MB at W = 1242, D = 128, uint16) plus a few rows. Returns (left, right),
+    stores its sum over all rows, into ``S1`` and ``S2``. Scratch (this thread's, reused from call
+    to call: :func:`.workspace.buffer`; kept by the chains between their two calls): per chain a
+    2 x (ndir + 1) x (W + 2) x (D + 2, rounded up to 16) buffer of the sums' dtype (2.9 MB at
+    W = 1242, D = 128, uint16) plus a few rows. Returns (left, right),
     (H, W) float32 when ``mode`` is WTA (right None unless ``want_right``)."""
     H, W, D = cost.shape
     ndir = 3 if paths == 8 else 1
     K, dt = ndir + 1, sum_dtype(cost.dtype)
     # per chain: (parity, path, column, sentinel + D + sentinel, padded so that every row's
     # values start a 32-byte boundary)
-    B = aligned_empty((2, 2, K, W + 2, (D + 2 + 15) // 16 * 16), dt, 32, lead=1)
+    B = buffer("sweep_paths", (2, 2, K, W + 2, (D + 2 + 15) // 16 * 16), dt, 32, lead=1)
     B[...] = big
     B[..., 1 : D + 1] = 0
+    M = buffer("sweep_minima", (2, 2, K, W + 2), dt)
+    M[...] = 0
     shape = (H, W) if mode == WTA else (1, 1)
     left, right = np.empty(shape, np.float32), np.empty(shape if want_right else (1, 1), np.float32)
     packed = dt == np.uint16
     top = np.uint16(0xFFFF) if packed else np.float32(3e38)
-    scratch = (B, np.zeros((2, 2, K, W + 2), dt), np.arange(D, dtype=np.uint32))
+    scratch = (B, M, np.arange(D, dtype=np.uint32))
     m = (H + 1) // 2 if split else H  # rows of the first call, forward and backward chain
     n = H - m if split else H
     p1 = dt.type(P1)

@@ -99,31 +99,6 @@ class _Vectors:
         self.builder.store(value, p, align=size)
 
 
-def _first(builder, a, arg, count, lanes, value):
-    """The smallest index (i64) of an element equal to ``value`` (a vector of one value) in the
-    first ``count`` vectors of array argument ``arg``; 0 if none."""
-    found = cgutils.alloca_once_value(builder, _I64(0))
-    j = cgutils.alloca_once_value(builder, _I64(0))
-    head, body, nxt, hit, out = (builder.append_basic_block(f"first.{n}") for n in ("head", "body", "next", "hit", "out"))
-    builder.branch(head)
-    builder.position_at_end(head)
-    builder.cbranch(builder.icmp_unsigned("<", builder.load(j), count), body, out)
-    builder.position_at_end(body)
-    off = builder.mul(builder.load(j), _I64(lanes))
-    bits = builder.bitcast(builder.icmp_unsigned("==", a.load(arg, off), value), ir.IntType(lanes))
-    builder.cbranch(builder.icmp_unsigned("!=", bits, ir.IntType(lanes)(0)), hit, nxt)
-    builder.position_at_end(nxt)
-    builder.store(builder.add(builder.load(j), _I64(1)), j)
-    builder.branch(head)
-    builder.position_at_end(hit)
-    cttz = cgutils.get_or_insert_function(builder.module, ir.FunctionType(bits.type, [bits.type, ir.IntType(1)]),
-                                          f"llvm.cttz.i{lanes}")
-    builder.store(builder.add(off, builder.zext(builder.call(cttz, [bits, ir.IntType(1)(1)]), _I64)), found)
-    builder.branch(out)
-    builder.position_at_end(out)
-    return builder.load(found)
-
-
 @intrinsic
 def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, sums, idx, npaths, mode, n, ahead):
     """One chain of paths at one pixel, over the first ``n * lanes`` disparities, in one pass.
@@ -179,8 +154,10 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
         sixteen = _splat(builder, kt, _I32(16))
         accs = [cgutils.alloca_once_value(builder, bg) for _ in range(4)]
         kacc = cgutils.alloca_once_value(builder, ir.Constant(kt, [0xFFFFFFFF] * lanes))
-        vacc = cgutils.alloca_once_value(builder, ir.Constant(vt, [ir.Undefined] * lanes) if dt == types.float32
-                                         else ir.Constant(vt, [(1 << dt.bitwidth) - 1] * lanes))
+        top = ir.Constant(vt, [ir.Undefined] * lanes) if dt == types.float32 else ir.Constant(vt, [(1 << dt.bitwidth) - 1] * lanes)
+        # MINS: per lane the lowest sum so far and its first d (lane l of vector j is d = j * lanes + l)
+        lane_d = ir.Constant(vt, list(range(lanes)))
+        vacc, vidx, dvec = (cgutils.alloca_once_value(builder, v) for v in (top, lane_d, lane_d))
         kres = cgutils.alloca_once_value(builder, _I32(0xFFFFFFFF))
         done = builder.append_basic_block("chain_pixel.done")
         switch = builder.switch(builder.add(builder.mul(npv, _I64(4)), mdv), done)  # one variant per paths and mode
@@ -212,18 +189,23 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
                         a.store(t, 9, at)
                     elif md in (SUMS, MINS):
                         a.store(t, 11, off)
-                        if md == MINS:
-                            builder.store(_min(builder, dt, builder.load(vacc), t), vacc)
+                        if md == MINS:  # a strictly lower sum: the lane's first d of it
+                            lt = builder.icmp_unsigned("<", t, builder.load(vacc))
+                            builder.store(builder.select(lt, t, builder.load(vacc)), vacc)
+                            builder.store(builder.select(lt, builder.load(dvec), builder.load(vidx)), vidx)
+                            builder.store(builder.add(builder.load(dvec), _splat(builder, vt, vt.element(lanes))), dvec)
                     else:
                         key = builder.or_(builder.shl(builder.zext(t, kt), sixteen), a.load(12, off))
                         a.store(key, 10, off)
                         builder.store(_min(builder, types.uint32, builder.load(kacc), key), kacc)
                 if md == KEYS:
                     builder.store(_reduce_min(builder, types.uint32, builder.load(kacc)), kres)
-                elif md == MINS:
-                    b = _reduce_min(builder, dt, builder.load(vacc))
-                    d = _first(builder, a, 11, count, lanes, _splat(builder, vt, b))
-                    builder.store(builder.or_(builder.shl(builder.zext(b, _I32), _I32(16)), builder.trunc(d, _I32)), kres)
+                elif md == MINS:  # the lowest sum, and the smallest first d of the lanes that hold it
+                    v = builder.load(vacc)
+                    b = _reduce_min(builder, dt, v)
+                    at_b = builder.icmp_unsigned("==", v, _splat(builder, vt, b))
+                    d = _reduce_min(builder, dt, builder.select(at_b, builder.load(vidx), top))
+                    builder.store(builder.or_(builder.shl(builder.zext(b, _I32), _I32(16)), builder.zext(d, _I32)), kres)
                 builder.branch(done)
         builder.position_at_end(done)
         out = [_reduce_min(builder, dt, builder.load(acc)) for acc in accs]

@@ -53,34 +53,15 @@ def wta_pixel(s, x, W, best_q, arg_q, subpixel, descending, right=True):
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def wta_pixel_keys(k, b, x, W, key_q, subpixel, right=True):
-    """:func:`wta_pixel` for uint16 costs packed as uint32 keys ``k[d] = s[d] << 16 | d``
-    (D,) whose minimum ``b`` the caller found as it wrote them: one unsigned minimum picks the
-    lowest cost and, among equal ones, the smaller d, for the left pixel and for each right
-    pixel ``key_q[q]`` (W,) uint32, in either visiting order (the caller fills ``key_q`` with
-    0xFFFFFFFF first; right disparity = ``key_q & 0xFFFF``; not updated without ``right``).
-    No select, no masked store: about 4x faster than :func:`wta_pixel`. Same result."""
-    D = k.shape[0]
-    bd = np.int64(b & np.uint32(0xFFFF))
-    base = W - 1 - x
-    for d in range(min(D, x + 1) if right else 0):
-        q = np.uint64(base + d)  # unsigned: no wraparound code, contiguous SIMD access
-        key_q[q] = min(key_q[q], k[d])
-    if subpixel and 0 < bd < D - 1:
-        return _vertex(bd, np.float32(k[bd - 1] >> np.uint32(16)), np.float32(b >> np.uint32(16)),
-                       np.float32(k[bd + 1] >> np.uint32(16)))
-    return np.float32(bd)
-
-
-@njit(cache=True, fastmath=True, inline="always")
-def wta_pixel_min(s, b, subpixel):
-    """:func:`wta_pixel` without the right view, for uint16 sums ``s`` (D,) whose winner the caller
-    found as it wrote them: ``b = s[bd] << 16 | bd`` (uint32), the lowest cost and its smallest d.
-    Same result."""
-    D = s.shape[0]
+def wta_winner(b, a, c, D, subpixel):
+    """:func:`wta_pixel`'s left disparity (float32 px) for uint16 sums whose winner the caller found
+    as it wrote them: ``b = s[bd] << 16 | bd`` (uint32), the lowest of the D sums and its smallest d;
+    ``a``, ``c`` the sums at ``bd - 1`` and ``bd + 1`` (any value where that d does not exist).
+    Scalars only: an array passed in the pixel loop costs two atomic reference count updates a
+    pixel, each a full memory barrier (it waits for the sweep's pending stores). Same result."""
     bd = np.int64(b & np.uint32(0xFFFF))
     if subpixel and 0 < bd < D - 1:
-        return _vertex(bd, np.float32(s[bd - 1]), np.float32(b >> np.uint32(16)), np.float32(s[bd + 1]))
+        return _vertex(bd, np.float32(a), np.float32(b >> np.uint32(16)), np.float32(c))
     return np.float32(bd)
 
 
