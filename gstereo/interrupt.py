@@ -3,11 +3,15 @@
 SLURM sends SIGTERM before it kills a job (time limit, preemption); every command treats it as Ctrl-C:
 finished work is saved and the process exits 130. An interrupt that arrives inside :func:`critical`
 (a training step, a compiled SGM kernel) is held until the section ends, so a step is either done
-and counted or not started, and no exception lands inside numba-compiled code.
+and counted or not started, and no exception lands inside numba-compiled code. One that arrives
+while a module is being imported (commands import torch and the registries lazily) is delivered
+again every 50 ms until the import is over: raised inside an extension's import (torch runs Python
+code from C++ there), KeyboardInterrupt cannot be caught and aborts the process.
 """
 
 from __future__ import annotations
 
+import _thread
 import contextlib
 import signal
 import threading
@@ -15,6 +19,8 @@ from typing import Any, Iterator
 
 _DEPTH = 0
 _PENDING = False
+_RETRYING = False  # a delivery after an import is on its way
+RETRY_S = 0.05
 
 
 def request() -> None:
@@ -26,7 +32,29 @@ def request() -> None:
     raise KeyboardInterrupt
 
 
+def _importing(frame: Any) -> bool:
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib._bootstrap"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _redeliver(signum: int) -> None:
+    global _RETRYING
+    _RETRYING = False
+    _thread.interrupt_main(signum)  # the handler runs again, in the main thread
+
+
 def _handler(signum: int, frame: Any) -> None:
+    global _RETRYING
+    if _DEPTH == 0 and _importing(frame):
+        if not _RETRYING:
+            _RETRYING = True
+            t = threading.Timer(RETRY_S, _redeliver, (signum,))
+            t.daemon = True
+            t.start()
+        return
     request()
 
 

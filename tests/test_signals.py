@@ -95,3 +95,29 @@ def test_an_interrupt_as_the_command_ends_is_held(tmp_path):
     p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert p.returncode == 130, p.stderr
     assert p.stderr.strip() == "interrupted: finished work is saved; run the same command again to resume"
+
+
+def test_an_interrupt_during_an_import_waits_for_the_import(tmp_path):
+    """Ctrl-C while a module is imported (torch raises KeyboardInterrupt from C++ there, which aborts the
+    process) is raised once the import is over, at the next Python line."""
+    (tmp_path / "slow_mod.py").write_text(
+        "import os, signal, time\n"
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "time.sleep(0.3)\n"
+        "DONE = True\n")
+    script = (
+        "import sys, time\n"
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "from gstereo import interrupt\n"
+        "interrupt.install()\n"
+        "try:\n"
+        "    import slow_mod\n"
+        "    t = time.monotonic()\n"
+        "    while time.monotonic() - t < 5:\n"
+        "        time.sleep(0.01)\n"
+        "    print('never interrupted')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted after the import' if sys.modules.get('slow_mod') and slow_mod.DONE else 'inside it')\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "interrupted after the import"
