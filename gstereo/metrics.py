@@ -60,18 +60,25 @@ def error_counts(
         raise ValueError(
             f"shape mismatch: pred {pred.shape}, gt {gt.shape}, mask {mask.shape}"
         )
-    p = pred[mask].astype(np.float64)
-    g = gt[mask].astype(np.float64)
+    return _counts(*_errors(pred[mask], gt[mask]), thresholds)
+
+
+def _errors(p: np.ndarray, g: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(|p - g| (inf where p is not finite), g, finite) as float64, of the evaluated pixels."""
+    p, g = p.astype(np.float64), g.astype(np.float64)
     finite = np.isfinite(p)
-    err = np.where(finite, np.abs(p - g), np.inf)
+    return np.where(finite, np.abs(p - g), np.inf), g, finite
+
+
+def _counts(err: np.ndarray, g: np.ndarray, finite: np.ndarray, thresholds: Sequence[float]) -> Dict[str, float]:
     out = {
-        "n": float(mask.sum()),
-        "n_finite": float(finite.sum()),
+        "n": float(err.size),
+        "n_finite": float(np.count_nonzero(finite)),
         "abs_sum": float(err[finite].sum()),
-        "d1": float(((err > 3.0) & (err > 0.05 * g)).sum()),
+        "d1": float(np.count_nonzero((err > 3.0) & (err > 0.05 * g))),
     }
     for t in thresholds:
-        out[bad_key(t)] = float((err > t).sum())
+        out[bad_key(t)] = float(np.count_nonzero(err > t))
     return out
 
 
@@ -108,11 +115,20 @@ def evaluate_image(
     noc: Optional[np.ndarray] = None,
     hint_mask: Optional[np.ndarray] = None,
 ) -> Dict[str, Dict[str, float]]:
-    """Counts of one image for every region: ``{region: error_counts(...)}``."""
-    return {
-        r: error_counts(pred, gt, m, thresholds)
-        for r, m in region_masks(valid, noc, hint_mask).items()
-    }
+    """Counts of one image for every region: ``{region: error_counts(...)}``. The errors are taken
+    once, on the GT-valid pixels, which every region is a part of, and the regions drawn there (the
+    same numbers, in the same order, as :func:`error_counts` on each region's mask)."""
+    if pred.shape != gt.shape or valid.shape != gt.shape:
+        raise ValueError(f"shape mismatch: pred {pred.shape}, gt {gt.shape}, mask {valid.shape}")
+    at = np.flatnonzero(valid)
+
+    def take(a):
+        return None if a is None else np.ravel(a)[at]
+
+    err, g, finite = _errors(take(pred), take(gt))
+    masks = region_masks(np.ones(at.size, bool), take(noc), take(hint_mask))
+    return {r: _counts(err, g, finite, thresholds) if r == "all" else _counts(err[m], g[m], finite[m], thresholds)
+            for r, m in masks.items()}
 
 
 def aggregate(

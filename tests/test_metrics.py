@@ -41,6 +41,24 @@ def test_regions_all_nog_noc_occ():
     assert set(M.region_masks(valid)) == {"all", "nog"}
 
 
+def test_evaluate_image_equals_error_counts_on_each_region():
+    # the errors are taken once on the valid pixels and each region drawn there: the same sums, bit for bit
+    rng = np.random.default_rng(0)
+    gt = rng.uniform(1, 80, (30, 41)).astype(np.float32)
+    pred = (gt + rng.normal(0, 4, gt.shape)).astype(np.float32)
+    pred[rng.random(gt.shape) < 0.05] = np.nan
+    pred[rng.random(gt.shape) < 0.01] = np.inf
+    valid = (rng.random(gt.shape) < 0.6).astype(np.uint8)  # any truthy mask, as datasets give
+    noc, hint = rng.random(gt.shape) < 0.8, rng.random(gt.shape) < 0.05
+    th = (0.5, 2, 3)
+    for n, h in ((None, None), (noc, hint), (noc, None)):
+        got = M.evaluate_image(pred, gt, valid, th, n, h)
+        want = {r: M.error_counts(pred, gt, m, th) for r, m in M.region_masks(valid, n, h).items()}
+        assert got == want
+    with pytest.raises(ValueError, match="shape mismatch"):
+        M.evaluate_image(pred, gt, valid[:, 1:], th)
+
+
 def test_aggregation_mean_vs_pooled():
     th = (1.0,)
     gt1, p1 = np.zeros((1, 2)), np.array([[2.0, 2.0]])  # 100% bad, 2 px

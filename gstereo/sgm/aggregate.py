@@ -173,12 +173,12 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     H, W, D = cost.shape
     K = ndir + 1
     Wp, Dp = W + 2, B.shape[-1]
-    C, Sf, Bf = cost.reshape(-1), S.reshape(-1), B.reshape(-1)
-    base, hdir, step = (2, 0, 1) if forward else (5, 1, -1)
-    one = np.uint64(1)
+    C, Sf, Bf, Mf = cost.reshape(-1), S.reshape(-1), B.reshape(-1), M.reshape(-1)
+    base, hdir = (2, 0) if forward else (5, 1)
+    one, uD, uDp, uW, uWp = np.uint64(1), np.uint64(D), np.uint64(Dp), np.uint64(W), np.uint64(Wp)
     s, keys = np.empty(D, S.dtype), np.empty(D, np.uint32)
     best_q, arg_q, key_q = np.empty(W, S.dtype), np.zeros(W, np.int32), np.empty(W, np.uint32)
-    pr = np.empty((K, W), p2.dtype)  # the row's P2 of the chain's paths, in path order
+    pr = np.empty(K * W, p2.dtype)  # the row's P2 of the chain's paths, path j at j * W
     nv = D // lanes(Bf)
     d0 = nv * lanes(Bf)
     for i in range(i0, i1):
@@ -194,27 +194,34 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
         for j in range(K):
             plane = hdir if j == ndir else base + j
             for x in range(W):
-                pr[j, x] = p2[plane, y, x]
+                pr[j * W + x] = p2[plane, y, x]
+        # unsigned offsets from the row's bases (no negative-index code in the pixel loop): column c of
+        # path j is column cb_j + c of B (of Dp values each) and M flattened in this row, pb_j + c in
+        # the previous one (pb_1, pb_2: the diagonal predecessors at x - 1 and x + 1); hb: the horizontal
+        cb0, pb0 = np.uint64(cur * K * Wp), np.uint64(prv * K * Wp)
+        two = np.uint64(2)
+        cb1, cb2, pb1, pb2 = cb0 + uWp, cb0 + two * uWp, pb0 + uWp - one, pb0 + two * uWp + one
+        hb = cb0 + np.uint64(ndir) * uWp
+        row = np.uint64(y) * uW
         for t in range(W):
             x = t if forward else W - 1 - t
-            ahead = np.uint64((y * W + min(max(x + 4 * step, 0), W - 1)) * D)  # 4 pixels on
-            c = x + 1
-            co = np.uint64((y * W + x) * D)
+            ux = np.uint64(x)
+            c = ux + one
+            co = (row + ux) * uD
+            # 4 pixels on (past the row's end: the next row's, or none; a prefetch never faults)
+            ahead = co + np.uint64(4 * D) if forward else co - np.uint64(4 * D)
             # the paths from the previous row, then the horizontal one (its predecessor: this row),
             # and their sum in the order v + diagonals + h (with 4 paths: v + h)
-            r0 = np.uint64((cur * K * Wp + c) * Dp)
-            rh = np.uint64(((cur * K + ndir) * Wp + 1 + t % 2) * Dp)
-            s0 = np.uint64((prv * K * Wp + c) * Dp)
-            sh = np.uint64(((cur * K + ndir) * Wp + (0 if t == 0 else 1 + (t - 1) % 2)) * Dp)
-            p0 = M[prv, 0, c]
-            j0, jh = _cast(p0 + pr[0, x], P1), _cast(ph + pr[ndir, x], P1)
+            r0, s0 = (cb0 + c) * uDp, (pb0 + c) * uDp
+            rh = (hb + one + np.uint64(t % 2)) * uDp
+            sh = (hb + (np.uint64(0) if t == 0 else one + np.uint64((t - 1) % 2))) * uDp
+            p0 = Mf[pb0 + c]
+            j0, jh = _cast(p0 + pr[ux], P1), _cast(ph + pr[np.uint64(ndir) * uW + ux], P1)
             if ndir == 3:
-                r1 = np.uint64(((cur * K + 1) * Wp + c) * Dp)
-                r2 = np.uint64(((cur * K + 2) * Wp + c) * Dp)
-                s1 = np.uint64(((prv * K + 1) * Wp + c - 1) * Dp)
-                s2 = np.uint64(((prv * K + 2) * Wp + c + 1) * Dp)
-                p1, p2_ = M[prv, 1, c - 1], M[prv, 2, c + 1]
-                j1, j2 = _cast(p1 + pr[1, x], P1), _cast(p2_ + pr[2, x], P1)
+                r1, r2 = (cb1 + c) * uDp, (cb2 + c) * uDp
+                s1, s2 = (pb1 + c) * uDp, (pb2 + c) * uDp
+                p1, p2_ = Mf[pb1 + c], Mf[pb2 + c]
+                j1, j2 = _cast(p1 + pr[uW + ux], P1), _cast(p2_ + pr[two * uW + ux], P1)
                 srcs, dsts, pms, jumps = (s0, s1, s2, sh), (r0, r1, r2, rh), (p0, p1, p2_, ph), (j0, j1, j2, jh)
             else:
                 srcs, dsts, pms, jumps = (s0, sh, s0, s0), (r0, rh, r0, r0), (p0, ph, p0, p0), (j0, jh, j0, j0)
@@ -227,9 +234,9 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
                 if ndir == 3:
                     m2 = _path_tail(Bf, srcs[2], dsts[2], C, co, d0, D, P1, pms[2], jumps[2], m2)
                     m3 = _path_tail(Bf, srcs[3], dsts[3], C, co, d0, D, P1, pms[3], jumps[3], m3)
-            M[cur, 0, c] = m0
+            Mf[cb0 + c] = m0
             if ndir == 3:
-                M[cur, 1, c], M[cur, 2, c] = m1, m2
+                Mf[cb1 + c], Mf[cb2 + c] = m1, m2
             ph = m3 if ndir == 3 else m1
             for k in range(d0, D):
                 d = np.uint64(k) + one
@@ -256,10 +263,10 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
                         for d in range(min(D, x + 1)):
                             q = np.uint64(W - 1 - x + d)  # unsigned: no wraparound code, contiguous SIMD access
                             key_q[q] = min(key_q[q], keys[d])
-                        a, c = keys[lo] >> np.uint32(16), keys[hi] >> np.uint32(16)
+                        below, above = keys[lo] >> np.uint32(16), keys[hi] >> np.uint32(16)
                     else:
-                        a, c = s[lo], s[hi]
-                    left[y, x] = wta_winner(kb, a, c, D, subpixel)
+                        below, above = s[lo], s[hi]
+                    left[y, ux] = wta_winner(kb, below, above, D, subpixel)
                 else:
                     left[y, x] = wta_pixel(s, x, W, best_q, arg_q, subpixel, not forward, want_right)
         if mode == WTA and want_right:

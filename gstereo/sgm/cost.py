@@ -14,7 +14,7 @@ from .simd import hamming_planes
 # Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
 # kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
 # recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
-KERNEL_SOURCES = {"modulate.py": "8a92862a00a2fb1c", "simd.py": "1cc22ad5fc99ad37"}
+KERNEL_SOURCES = {"modulate.py": "6d9ce72ee1894db0", "simd.py": "1cc22ad5fc99ad37"}
 
 _M1 = np.uint64(0x5555555555555555)
 _M2 = np.uint64(0x3333333333333333)
@@ -67,9 +67,10 @@ def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, mode, imax
             hamming_planes(a, planes, np.uint64(b), np.uint64(W), np.uint64(count), flat, np.uint64((y * W + x) * D), nv)
             for d in range(nv * 32, n):
                 out[y, x, d] = np.uint16(popcount64(np.uint64(a ^ rev[np.uint64(b + d)])))
-            edge = out[y, x, n - 1] if invalid < 0 else np.uint16(invalid)
-            for d in range(n, D):
-                out[y, x, d] = edge
+            if n < D:  # the candidates past the image's left edge (a read of a row just written: only here)
+                edge = out[y, x, n - 1] if invalid < 0 else np.uint16(invalid)
+                for d in range(n, D):
+                    out[y, x, d] = edge
             if guided and index[y, x] >= 0:  # the row is still in L1
                 i = index[y, x]
                 apply_row(out[y, x], base[i], win[i], k, imax, mode)

@@ -131,13 +131,26 @@ def _apply(cost, index, ys, xs, base, win, k, imax, mode):
 @njit(cache=True, inline="always")
 def apply_row(row, base, win, k, imax, mode):
     """row[d] *= weight (float32; integer costs rounded by ``mode``, see :func:`rounding_mode`, and
-    saturated), the weight of bin d being win[d - base] inside the window, k outside."""
-    D = row.shape[0]
-    lo, hi = min(base, D), min(base + win.shape[0], D)
+    saturated), the weight of bin d being win[d - base] inside the window, k outside. One loop per
+    mode, with no test inside: they vectorise."""
+    if mode == 1:
+        _apply_row(row, base, win, k, imax, 1)
+    elif mode == 2:
+        _apply_row(row, base, win, k, imax, 2)
+    else:
+        _apply_row(row, base, win, k, imax, 0)
+
+
+@njit(cache=True, inline="always")
+def _apply_row(row, base, win, k, imax, mode):
+    D = np.uint64(row.shape[0])
+    lo, hi = min(np.uint64(base), D), min(np.uint64(base + win.shape[0]), D)
     for d in range(lo):
         row[d] = _scaled(row[d], k, imax, mode)
-    for d in range(lo, hi):
-        row[d] = _scaled(row[d], win[d - lo], imax, mode)
+    w = win[:hi - lo]
+    at = row[lo:hi]
+    for d in range(hi - lo):
+        at[d] = _scaled(at[d], w[d], imax, mode)
     for d in range(hi, D):
         row[d] = _scaled(row[d], k, imax, mode)
 

@@ -1,10 +1,12 @@
 """Reading ahead: the items in order, each read once, errors where their item is asked for."""
 
+import os
+import sys
 import threading
 
 import pytest
 
-from gstereo.datasets.ahead import read_ahead
+from gstereo.datasets.ahead import BACKGROUND_NICE, read_ahead
 from gstereo.errors import GStereoError
 
 
@@ -57,3 +59,11 @@ def test_closing_early_reads_no_further():
     assert next(items) == 0
     items.close()  # waits for item 1 (under way), starts no other
     assert seen == [0, 1]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="niceness is per thread on Linux only")
+def test_the_reader_runs_at_the_lowest_priority_and_the_caller_keeps_its_own():
+    mine = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    seen = list(read_ahead(lambda i: os.getpriority(os.PRIO_PROCESS, threading.get_native_id()), 2))
+    assert seen == [max(mine, BACKGROUND_NICE)] * 2
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == mine
