@@ -14,7 +14,7 @@ from .simd import hamming_planes
 # Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
 # kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
 # recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
-KERNEL_SOURCES = {"modulate.py": "6d9ce72ee1894db0", "simd.py": "1cc22ad5fc99ad37"}
+KERNEL_SOURCES = {"modulate.py": "6d9ce72ee1894db0", "simd.py": "29742b49a4070385"}
 
 _M1 = np.uint64(0x5555555555555555)
 _M2 = np.uint64(0x3333333333333333)
@@ -36,7 +36,7 @@ def popcount64(v: np.uint64) -> np.uint64:
 def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, mode, imax, mirror):
     H, W = cl.shape
     guided = index.shape[0] > 0
-    flat = out.reshape(-1)
+    flat, clf, crf = out.reshape(-1), cl.reshape(-1), cr.reshape(-1)
     nbytes = cl.itemsize
     for y in prange(H):
         # rev[W - 1 - x + d] = R[y, x - d]: contiguous in d, so the popcounts vectorise;
@@ -59,21 +59,32 @@ def _hamming(cl, cr, D, out, index, base, win, k, invalid, edge_rows, mode, imax
             for x in range(W):
                 planes[j * W + x] = np.uint8((rev[x] >> (8 * j)) & 0xFF)
         computed = edge_rows <= y < H - edge_rows
-        for x in range(W):
-            a = cr[y, np.uint64(W - 1 - x)] if mirror else cl[y, x]
+        # pixel x's code is codes[c0 + x * cs] (mirrored: the right image's, read from its row's end)
+        codes, c0, cs = (crf, y * W + W - 1, -1) if mirror else (clf, y * W, 1)
+        full = min(D - 1, W) if computed else W  # from x = D - 1 on, all D candidates are in the image
+        o = y * W * D
+        if full < W:  # those pixels in one run
+            hamming_planes(codes, c0 + full * cs, cs, planes, W - 1 - full, W, count, flat, o + full * D, D, D // 32,
+                           W - full)
+            for x in range(full, W):
+                for d in range(D // 32 * 32, D):
+                    out[y, x, d] = np.uint16(popcount64(np.uint64(codes[c0 + x * cs] ^ rev[np.uint64(W - 1 - x + d)])))
+        for x in range(full):  # the pixels nearer the left edge (and rows not computed)
             n = min(D, x + 1) if computed else 0
             b = W - 1 - x
             nv = n // 32
-            hamming_planes(a, planes, np.uint64(b), np.uint64(W), np.uint64(count), flat, np.uint64((y * W + x) * D), nv)
+            hamming_planes(codes, c0 + x * cs, cs, planes, b, W, count, flat, o + x * D, D, nv, 1)
+            a = codes[c0 + x * cs]
             for d in range(nv * 32, n):
                 out[y, x, d] = np.uint16(popcount64(np.uint64(a ^ rev[np.uint64(b + d)])))
-            if n < D:  # the candidates past the image's left edge (a read of a row just written: only here)
-                edge = out[y, x, n - 1] if invalid < 0 else np.uint16(invalid)
-                for d in range(n, D):
-                    out[y, x, d] = edge
-            if guided and index[y, x] >= 0:  # the row is still in L1
+            edge = out[y, x, n - 1] if invalid < 0 else np.uint16(invalid)
+            for d in range(n, D):
+                out[y, x, d] = edge
+        if guided:  # the row is still in L2
+            for x in range(W):
                 i = index[y, x]
-                apply_row(out[y, x], base[i], win[i], k, imax, mode)
+                if i >= 0:
+                    apply_row(out[y, x], base[i], win[i], k, imax, mode)
     return out
 
 

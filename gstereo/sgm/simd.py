@@ -215,14 +215,18 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
 
 
 @intrinsic
-def hamming_planes(typingctx, a, planes, b, stride, count, out, o, n):
-    """``out[o + d] = sum over j < count of popcount(byte j of a ^ planes[j * stride + b + d])`` for
-    the first ``n * 32`` d: the Hamming distance of census code ``a`` (uint32 or uint64) and the
-    codes whose bytes ``planes`` (uint8) holds plane by plane, ``count`` planes (the codes' bytes
-    that are not all zero). 32 one-byte popcounts a vector (``vpshufb`` nibble tables on AVX2) and
-    no widening: a 24-bit census costs 3 of them per 32 disparities, where 32-bit lanes took 4 times
-    the work. ``out`` uint8 or uint16."""
-    if planes.dtype != types.uint8 or out.dtype not in (types.uint8, types.uint16) or a not in (types.uint32, types.uint64):
+def hamming_planes(typingctx, codes, ci, cstep, planes, b, stride, count, out, o, ostep, n, npix):
+    """For each pixel p < ``npix`` of a run: ``out[o + p * ostep + d] = sum over j < count of
+    popcount(byte j of a ^ planes[j * stride + b - p + d])`` for the first ``n * 32`` d, with ``a =
+    codes[ci + p * cstep]`` (``cstep`` +1 or -1): the Hamming distances of census code ``a`` (uint32 or
+    uint64) and the codes whose bytes ``planes`` (uint8) holds plane by plane, ``count`` planes (the
+    codes' bytes that are not all zero); one pixel on, the window of codes moves one to the left. 32
+    one-byte popcounts a vector (``vpshufb`` nibble tables on AVX2) and no widening: a 24-bit census
+    costs 3 of them per 32 disparities, where 32-bit lanes took 4 times the work. A whole run in one
+    loop: the per-pixel work of a numba loop around it (indices, the call) cost as much as the
+    popcounts. ``out`` uint8 or uint16; offsets are element indices."""
+    if (planes.dtype != types.uint8 or out.dtype not in (types.uint8, types.uint16)
+            or codes.dtype not in (types.uint32, types.uint64)):
         return None
     lanes = 32
 
@@ -231,21 +235,29 @@ def hamming_planes(typingctx, a, planes, b, stride, count, out, o, n):
         v = _Vectors(context, builder, sig, args, lanes)
         byte = ir.VectorType(ir.IntType(8), lanes)
         cost = ir.VectorType(context.get_value_type(out.dtype), lanes)
-        code = context.cast(builder, args[0], ty[0], types.uint64)
-        b_, s_, k_, o_, nv = (context.cast(builder, args[i], ty[i], types.intp) for i in (2, 3, 4, 6, 7))
+        ci, cs, b_, s_, k_, o_, os_, nv, npx = (context.cast(builder, args[i], ty[i], types.intp)
+                                                 for i in (1, 2, 4, 5, 6, 8, 9, 10, 11))
+        code_t = context.get_value_type(codes.dtype)
+        cptr = context.make_array(ty[0])(context, builder, args[0]).data
         ctpop = cgutils.get_or_insert_function(builder.module, ir.FunctionType(byte, [byte]), "llvm.ctpop.v32i8")
-        split = [_splat(builder, byte, builder.trunc(builder.lshr(code, _I64(8 * j)), ir.IntType(8)))
-                 for j in range(a.bitwidth // 8)]
-        for k in range(1, len(split) + 1):  # one loop per plane count: no test inside
+        nbytes = codes.dtype.bitwidth // 8
+        for k in range(1, nbytes + 1):  # one loop per plane count: no test inside
             with builder.if_then(builder.icmp_unsigned("==", k_, _I64(k))):
-                with cgutils.for_range(builder, nv) as loop:
-                    off = builder.mul(loop.index, _I64(lanes))
-                    at = builder.add(b_, off)
-                    acc = None
-                    for j in range(k):
-                        bits = builder.call(ctpop, [builder.xor(split[j], v.load(1, builder.add(at, builder.mul(s_, _I64(j)))))])
-                        acc = bits if acc is None else builder.add(acc, bits)
-                    v.store(acc if out.dtype == types.uint8 else builder.zext(acc, cost), 5, builder.add(o_, off))
+                with cgutils.for_range(builder, npx) as pix:
+                    p = pix.index
+                    code = builder.load(builder.gep(cptr, [builder.add(ci, builder.mul(p, cs))]))
+                    code = builder.zext(code, _I64) if code_t.width < 64 else code
+                    split = [_splat(builder, byte, builder.trunc(builder.lshr(code, _I64(8 * j)), ir.IntType(8)))
+                             for j in range(k)]
+                    at0, out0 = builder.sub(b_, p), builder.add(o_, builder.mul(p, os_))
+                    with cgutils.for_range(builder, nv) as loop:
+                        off = builder.mul(loop.index, _I64(lanes))
+                        at = builder.add(at0, off)
+                        acc = None
+                        for j in range(k):
+                            bits = builder.call(ctpop, [builder.xor(split[j], v.load(3, builder.add(at, builder.mul(s_, _I64(j)))))])
+                            acc = bits if acc is None else builder.add(acc, bits)
+                        v.store(acc if out.dtype == types.uint8 else builder.zext(acc, cost), 7, builder.add(out0, off))
         return context.get_dummy_value()
 
-    return types.void(a, planes, b, stride, count, out, o, n), codegen
+    return types.void(codes, ci, cstep, planes, b, stride, count, out, o, ostep, n, npix), codegen
