@@ -1,8 +1,8 @@
 """Guided semi-global matching: census -> Hamming cost -> (guided modulation) -> 4/8-path
 aggregation -> WTA + sub-pixel -> left-right check -> fill -> median. One file per stage:
 
-- :mod:`.census` census transform, :mod:`.cost` Hamming cost volume (uint16; guided, each hinted
-  row is modulated as it is written),
+- :mod:`.census` census transform, :mod:`.cost` Hamming cost volume (uint8 or uint16; guided, the
+  hinted pixels of each image row are modulated right after the row is written, still in cache),
 - :mod:`.modulate` the paper's dissimilarity modulation on hinted pixels (calls gstereo.guidance),
 - :mod:`.aggregate` path aggregation (numba, with a numpy oracle),
 - :mod:`.wta` winner-takes-all, sub-pixel parabola or equiangular fit, uniqueness test,

@@ -101,8 +101,9 @@ def hamming_cost(
         out: optional (H, W, D) uint16 or uint8 C-contiguous array to write into (reused buffers
             skip the page faults of a fresh 100 MB volume; uint8 halves the volume where every cost,
             guided ones included, stays below 256: the caller's bound, modulated costs saturate).
-        modulation: hint weights (:func:`gstereo.sgm.modulate.modulation_plan`) applied to each
-            hinted row as it is written: the result equals ``modulate_cost`` of the plain cost.
+        modulation: hint weights (:func:`gstereo.sgm.modulate.modulation_plan`) applied to the
+            hinted pixels of each image row right after the row is written (still in cache): the result
+            equals ``modulate_cost`` of the plain cost.
         invalid_cost: the cost where ``x - d < 0`` (rSGM: 12, half of the 24 bits); None
             repeats the cost of the largest visible disparity.
         edge_rows: with ``invalid_cost``, that many rows at the top and at the bottom cost
