@@ -198,6 +198,7 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
         # unsigned offsets from the row's bases (no negative-index code in the pixel loop): column c of
         # path j is column cb_j + c of B (of Dp values each) and M flattened in this row, pb_j + c in
         # the previous one (pb_1, pb_2: the diagonal predecessors at x - 1 and x + 1); hb: the horizontal
+        # path's two slots (and its predecessor's column 0) in this row
         cb0, pb0 = np.uint64(cur * K * Wp), np.uint64(prv * K * Wp)
         two = np.uint64(2)
         cb1, cb2, pb1, pb2 = cb0 + uWp, cb0 + two * uWp, pb0 + uWp - one, pb0 + two * uWp + one
