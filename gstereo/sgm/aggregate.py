@@ -175,7 +175,7 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     Wp, Dp = W + 2, B.shape[-1]
     C, Sf, Bf, Mf = cost.reshape(-1), S.reshape(-1), B.reshape(-1), M.reshape(-1)
     base, hdir = (2, 0) if forward else (5, 1)
-    one, uD, uDp, uW, uWp = np.uint64(1), np.uint64(D), np.uint64(Dp), np.uint64(W), np.uint64(Wp)
+    one, two, uD, uDp, uW, uWp = np.uint64(1), np.uint64(2), np.uint64(D), np.uint64(Dp), np.uint64(W), np.uint64(Wp)
     s, keys = np.empty(D, S.dtype), np.empty(D, np.uint32)
     best_q, arg_q, key_q = np.empty(W, S.dtype), np.zeros(W, np.int32), np.empty(W, np.uint32)
     pr = np.empty(K * W, p2.dtype)  # the row's P2 of the chain's paths, path j at j * W
@@ -200,7 +200,6 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
         # the previous one (pb_1, pb_2: the diagonal predecessors at x - 1 and x + 1); hb: the horizontal
         # path's two slots (and its predecessor's column 0) in this row
         cb0, pb0 = np.uint64(cur * K * Wp), np.uint64(prv * K * Wp)
-        two = np.uint64(2)
         cb1, cb2, pb1, pb2 = cb0 + uWp, cb0 + two * uWp, pb0 + uWp - one, pb0 + two * uWp + one
         hb = cb0 + np.uint64(ndir) * uWp
         row = np.uint64(y) * uW
