@@ -459,3 +459,40 @@ def test_cached_kernels_name_their_sources(module):
     for name, digest in mod.KERNEL_SOURCES.items():
         have = hashlib.sha256((Path(mod.__file__).parent / name).read_bytes()).hexdigest()[:16]
         assert have == digest, f"{name} changed: set {module}.py's KERNEL_SOURCES[{name!r}] to {have!r}"
+
+
+_WIDTH_CHECK = """
+import numpy as np
+from gstereo.sgm import aggregate, aggregate_numpy, aggregate_wta, p2_maps, simd, winner_takes_all
+rng = np.random.default_rng(3)
+for D in (37, 64):
+    for dtype, hi in ((np.uint8, 200), (np.uint16, 3000), (np.float32, 3000)):
+        C = rng.integers(0, hi, (9, 23, D)).astype(dtype)
+        gray = rng.integers(0, 255, (9, 23)).astype(np.uint8)
+        p2 = p2_maps(gray, C.shape[:2], 7, 90, 1.0, np.float32 if dtype == np.float32 else np.uint16)
+        for paths in (4, 8):
+            S = aggregate(C, 7, p2, paths)
+            np.testing.assert_array_equal(S, aggregate_numpy(C, 7, p2, paths))
+            for got, want in zip(aggregate_wta(C, 7, p2, paths, True), winner_takes_all(S, True)):
+                np.testing.assert_array_equal(got, want)
+print(simd.VECTOR_BYTES)
+"""
+
+
+def test_sweeps_give_the_oracle_with_256_bit_vectors_too(tmp_path):
+    """The sweeps take 512-bit vectors where the CPU has AVX-512BW: compiled in a subprocess for an AVX2
+    CPU (Haswell), their 256-bit vectors give the oracle's sums and the two-pass WTA (uint8, uint16 and
+    float32 costs, D with and without a tail)."""
+    import os
+    import subprocess
+    import sys
+
+    from gstereo.sgm import simd
+
+    if simd.VECTOR_BYTES == 32:
+        pytest.skip("this CPU takes 256-bit vectors already: the rest of the suite tests them")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CPU_FEATURES"}
+    env.update(NUMBA_CPU_NAME="haswell", NUMBA_CACHE_DIR=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", _WIDTH_CHECK], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip() == "32"

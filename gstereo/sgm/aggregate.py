@@ -35,7 +35,7 @@ from .wta import wta_pixel, wta_winner
 # Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
 # kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
 # recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
-KERNEL_SOURCES = {"simd.py": "29742b49a4070385", "wta.py": "e4c2c3eb787ff5a7"}
+KERNEL_SOURCES = {"simd.py": "2a56d560bae6567f", "wta.py": "e4c2c3eb787ff5a7"}
 
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
@@ -113,6 +113,7 @@ def _p2_adaptive(gray, dirs, P1, P2, gamma, mode, out):
 
 
 WTA = -1  # a sweep writes its partial sum (STORE), adds it (ADD), or adds it and picks (WTA)
+AHEAD = 12  # the pixels on a chain's way between a pixel and the one whose cost and sum it prefetches
 
 
 @njit(cache=True, inline="always")
@@ -160,8 +161,8 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     of the paths from the previous row (the horizontal one's is carried along the row). WTA:
     uint16 sums (``packed``) have their winner found as they are written (no right view: the lowest
     sum and its smallest d; with it: keys ``sum << 16 | d``, ``idx`` = arange(D) uint32, whose
-    minima the right view's pixels take here), the left disparity from :func:`wta_winner`, which
-    takes scalars; float32 ones go through :func:`wta_pixel`. Its arrays are allocated here, not
+    minima the right view's pixels take here), the left disparities from :func:`wta_winner` after
+    the row (in the pixel loop its float64 division was slower); float32 ones go through :func:`wta_pixel`. Its arrays are allocated here, not
     views of one shared array: a call passing an array updates its refcount atomically (a full
     memory barrier, which waits for the sweep's pending stores), and two threads updating the same
     count serialise on its cache line (``benchmarks/bench_kernels.py`` on two threads shows it).
@@ -179,6 +180,8 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     s, keys = np.empty(D, S.dtype), np.empty(D, np.uint32)
     best_q, arg_q, key_q = np.empty(W, S.dtype), np.zeros(W, np.int32), np.empty(W, np.uint32)
     pr = np.empty(K * W, p2.dtype)  # the row's P2 of the chain's paths, path j at j * W
+    # packed WTA: per pixel of the row its winner key and the sums beside the winner, for the WTA after the row
+    kb_r, below_r, above_r = np.empty(W, np.uint32), np.empty(W, S.dtype), np.empty(W, S.dtype)
     nv = D // lanes(Bf)
     d0 = nv * lanes(Bf)
     for i in range(i0, i1):
@@ -208,8 +211,8 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
             ux = np.uint64(x)
             c = ux + one
             co = (row + ux) * uD
-            # 4 pixels on (past the row's end: the next row's, or none; a prefetch never faults)
-            ahead = co + np.uint64(4 * D) if forward else co - np.uint64(4 * D)
+            # AHEAD pixels on (past the row's end: the next row's, or none; a prefetch never faults)
+            ahead = co + np.uint64(AHEAD * D) if forward else co - np.uint64(AHEAD * D)
             # the paths from the previous row, then the horizontal one (its predecessor: this row),
             # and their sum in the order v + diagonals + h (with 4 paths: v + h)
             r0, s0 = (cb0 + c) * uDp, (pb0 + c) * uDp
@@ -266,9 +269,12 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
                         below, above = keys[lo] >> np.uint32(16), keys[hi] >> np.uint32(16)
                     else:
                         below, above = s[lo], s[hi]
-                    left[y, ux] = wta_winner(kb, below, above, D, subpixel)
+                    kb_r[ux], below_r[ux], above_r[ux] = kb, below, above
                 else:
                     left[y, x] = wta_pixel(s, x, W, best_q, arg_q, subpixel, not forward, want_right)
+        if mode == WTA and packed:
+            for x in range(W):  # after the row: the float64 division and conversions no longer wait in the sweep
+                left[y, x] = wta_winner(kb_r[x], below_r[x], above_r[x], D, subpixel)
         if mode == WTA and want_right:
             for xr in range(W):
                 right[y, xr] = (key_q[W - 1 - xr] & 0xFFFF) if packed else arg_q[W - 1 - xr]

@@ -1,10 +1,11 @@
-"""Explicit 256-bit vector loops of SGM's hot kernels (numba intrinsics emitting LLVM vector IR):
-the sweeps' per-pixel work, and the Hamming cost's row.
+"""Explicit vector loops of SGM's hot kernels (numba intrinsics emitting LLVM vector IR): the
+sweeps' per-pixel work, and the Hamming cost's row. Vectors of :data:`VECTOR_BYTES`: 512 bits where the
+CPU has AVX-512BW, else 256.
 
 Left to numba's loop vectoriser, each path at each pixel was its own loop over the D
 disparities, with runtime alias checks and spilled addresses, and the chain's sum a fifth
 loop reading back what the four had just stored. :func:`chain_pixel` does a chain's paths and
-their sum in one pass over ``n`` vectors of ``lanes`` disparities (16 uint16, 8 float32), loading
+their sum in one pass over ``n`` vectors of ``lanes`` disparities (:data:`LANES`), loading
 the cost once for all paths, with no checks: the caller passes ranges that do not overlap and
 handles the disparities past ``n * lanes`` itself. Element-wise the arithmetic is the scalar
 code's in the same order (uint16 wraps; float32 adds without reassociation), so results are
@@ -17,12 +18,26 @@ follows an edit here.
 
 from __future__ import annotations
 
+import llvmlite.binding as ll
 from llvmlite import ir
-from numba.core import cgutils, types
+from numba.core import cgutils, config, types
 from numba.extending import intrinsic, overload
 
-VECTOR_BYTES = 32  # AVX2; LLVM splits the vectors on machines with narrower ones
-LANES = {types.uint16: 16, types.float32: 8}
+
+def _vector_bytes() -> int:
+    """64 where numba compiles for a CPU with AVX-512BW (its 512-bit registers hold 32 uint16 lanes), else 32
+    (AVX2; LLVM splits the vectors on machines with narrower ones). The CPU is the host unless
+    ``NUMBA_CPU_NAME`` names another (then ``NUMBA_CPU_FEATURES`` says what it has); numba's cache is
+    keyed on that CPU, so a cached kernel always has this width."""
+    if config.CPU_NAME:
+        features = config.CPU_FEATURES or ""
+    else:
+        features = ll.get_host_cpu_features().flatten()
+    return 64 if "+avx512bw" in features.split(",") else 32
+
+
+VECTOR_BYTES = _vector_bytes()
+LANES = {types.uint16: VECTOR_BYTES // 2, types.float32: VECTOR_BYTES // 4}
 STORE, ADD, SUMS, KEYS, MINS = 0, 1, 2, 3, 4  # what chain_pixel does with the chain's sum (see there)
 _I32, _I64 = ir.IntType(32), ir.IntType(64)
 
@@ -142,14 +157,13 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
 
         srcs, dsts, pms, jumps = offsets(1), offsets(2), splats(5), splats(6)
         co, npv, mdv, count, ahead = scalar(4), scalar(13), scalar(14), scalar(15), scalar(16)
-        # the cost and sum of a pixel further on the chain's way, a 64-byte line every 64 bytes (the
-        # backward chain walks each row right to left, which the hardware prefetcher of some CPUs,
-        # AMD Zen, does not follow)
-        per_line = max(1, 64 // VECTOR_BYTES)
-        with cgutils.for_range(builder, builder.udiv(builder.add(count, _I64(per_line - 1)), _I64(per_line))) as loop:
-            at = builder.add(ahead, builder.mul(loop.index, _I64(per_line * LANES[dt])))
-            a.prefetch(3, at)
-            a.prefetch(9, at)
+        # the cost and sum of a pixel further on the chain's way, a 64-byte line at a time (the backward
+        # chain walks each row right to left, which the hardware prefetcher of some CPUs, AMD Zen, does not follow)
+        for arg in (3, 9):
+            per_line = 64 // (ty[arg].dtype.bitwidth // 8)
+            lines = builder.udiv(builder.add(builder.mul(count, _I64(lanes)), _I64(per_line - 1)), _I64(per_line))
+            with cgutils.for_range(builder, lines) as loop:
+                a.prefetch(arg, builder.add(ahead, builder.mul(loop.index, _I64(per_line))))
         p1, bg = (_splat(builder, vt, scalar(i, dt)) for i in (7, 8))
         sixteen = _splat(builder, kt, _I32(16))
         accs = [cgutils.alloca_once_value(builder, bg) for _ in range(4)]
@@ -224,7 +238,8 @@ def hamming_planes(typingctx, codes, ci, cstep, planes, b, stride, count, out, o
     one-byte popcounts a vector (``vpshufb`` nibble tables on AVX2) and no widening: a 24-bit census
     costs 3 of them per 32 disparities, where 32-bit lanes took 4 times the work. A whole run in one
     loop: the per-pixel work of a numba loop around it (indices, the call) cost as much as the
-    popcounts. ``out`` uint8 or uint16; offsets are element indices."""
+    popcounts; 64 a vector (AVX-512) measured no faster: the row's stores are what it waits on. ``out`` uint8
+    or uint16; offsets are element indices."""
     if (planes.dtype != types.uint8 or out.dtype not in (types.uint8, types.uint16)
             or codes.dtype not in (types.uint32, types.uint64)):
         return None
