@@ -28,14 +28,14 @@ from numba.np.numpy_support import as_dtype
 
 from ..errors import GStereoError
 from .modulate import rounding_mode
-from .simd import ADD, KEYS, MINS, STORE, SUMS, chain_pixel, lanes
+from .simd import ADD, KEYS, MINS, STORE, SUMS, chain_pixel, chain_row, lanes
 from .workspace import aligned_empty, buffer
 from .wta import wta_pixel, wta_winner
 
 # Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
 # kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
 # recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
-KERNEL_SOURCES = {"simd.py": "2a56d560bae6567f", "wta.py": "e4c2c3eb787ff5a7"}
+KERNEL_SOURCES = {"simd.py": "b1e852b8832e463d", "wta.py": "e4c2c3eb787ff5a7"}
 
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
@@ -184,6 +184,8 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     kb_r, below_r, above_r = np.empty(W, np.uint32), np.empty(W, S.dtype), np.empty(W, S.dtype)
     nv = D // lanes(Bf)
     d0 = nv * lanes(Bf)
+    what = mode if mode != WTA else (SUMS if not packed else KEYS if want_right else MINS)
+    whole = d0 == D and what != SUMS and what != KEYS  # each row in one kernel (.simd.chain_row)
     for i in range(i0, i1):
         y = i if forward else H - 1 - i
         cur, prv = i % 2, (i + 1) % 2
@@ -206,7 +208,10 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
         cb1, cb2, pb1, pb2 = cb0 + uWp, cb0 + two * uWp, pb0 + uWp - one, pb0 + two * uWp + one
         hb = cb0 + np.uint64(ndir) * uWp
         row = np.uint64(y) * uW
-        for t in range(W):
+        if whole:
+            geometry = (uW, uD, uDp, uWp, np.uint64(forward), row, cb0, pb0, np.uint64(AHEAD * D))
+            chain_row(Bf, C, Sf, s, Mf, pr, kb_r, below_r, above_r, P1, big, geometry, ph, ndir + 1, what)
+        for t in range(0 if whole else W):  # the pixel loop of the other cases
             x = t if forward else W - 1 - t
             ux = np.uint64(x)
             c = ux + one
@@ -228,7 +233,6 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
                 srcs, dsts, pms, jumps = (s0, s1, s2, sh), (r0, r1, r2, rh), (p0, p1, p2_, ph), (j0, j1, j2, jh)
             else:
                 srcs, dsts, pms, jumps = (s0, sh, s0, s0), (r0, rh, r0, r0), (p0, ph, p0, p0), (j0, jh, j0, j0)
-            what = mode if mode != WTA else (SUMS if not packed else KEYS if want_right else MINS)
             m0, m1, m2, m3, kb = chain_pixel(Bf, srcs, dsts, C, co, pms, jumps, P1, big, Sf, keys, s, idx, ndir + 1,
                                              what, nv, ahead)
             if d0 < D:  # the disparities past the last whole vector

@@ -114,6 +114,93 @@ class _Vectors:
         self.builder.store(value, p, align=size)
 
 
+class _Pixel:
+    """Emits one pixel of a chain (:func:`chain_pixel`'s pass for one number of paths and one mode) into
+    the code of an intrinsic whose array arguments ``at`` names by position (B, cost, S, sums, keys, idx)."""
+
+    def __init__(self, context, builder, sig, args, at, dt, cost_dt, P1, big):
+        self.builder, self.dt, self.cost_dt, self.at = builder, dt, cost_dt, at
+        self.lanes = lanes = LANES[dt]
+        self.a = _Vectors(context, builder, sig, args, lanes)
+        self.vt, self.kt = vt, kt = ir.VectorType(context.get_value_type(dt), lanes), ir.VectorType(_I32, lanes)
+        self.p1, self.bg = _splat(builder, vt, P1), _splat(builder, vt, big)
+        self.top = (ir.Constant(vt, [ir.Undefined] * lanes) if dt == types.float32
+                    else ir.Constant(vt, [(1 << dt.bitwidth) - 1] * lanes))
+        self.lane_d = ir.Constant(vt, list(range(lanes)))  # MINS: lane l of vector j is d = j * lanes + l
+        self.accs = [cgutils.alloca_once(builder, vt) for _ in range(4)]
+        self.kacc = cgutils.alloca_once(builder, kt)
+        self.vacc, self.vidx, self.dvec = (cgutils.alloca_once(builder, vt) for _ in range(3))
+
+    def splat(self, x):
+        return _splat(self.builder, self.vt, x)
+
+    def emit(self, paths, md, srcs, dsts, pms, jumps, co, count, ahead):
+        """Returns (the 4 paths' minima, ``big`` past ``paths``; the key result, i32) as :func:`chain_pixel`'s.
+        ``pms``, ``jumps``: vectors; offsets: intp values."""
+        builder, a, dt, lanes, at, vt, kt = self.builder, self.a, self.dt, self.lanes, self.at, self.vt, self.kt
+        # the cost and sum of a pixel further on the chain's way, a 64-byte line at a time (the backward
+        # chain walks each row right to left, which the hardware prefetcher of some CPUs, AMD Zen, does not follow)
+        for arg, size in ((at["cost"], self.cost_dt.bitwidth // 8), (at["S"], dt.bitwidth // 8)):
+            per_line = 64 // size
+            lines = builder.udiv(builder.add(builder.mul(count, _I64(lanes)), _I64(per_line - 1)), _I64(per_line))
+            with cgutils.for_range(builder, lines) as loop:
+                a.prefetch(arg, builder.add(ahead, builder.mul(loop.index, _I64(per_line))))
+        for acc in self.accs:
+            builder.store(self.bg, acc)
+        builder.store(ir.Constant(kt, [0xFFFFFFFF] * lanes), self.kacc)
+        for slot, v in zip((self.vacc, self.vidx, self.dvec), (self.top, self.lane_d, self.lane_d)):
+            builder.store(v, slot)
+        with cgutils.for_range(builder, count) as loop:
+            off = builder.mul(loop.index, _I64(lanes))
+            cv = a.load(at["cost"], builder.add(co, off))
+            if self.cost_dt != dt:  # uint8 costs, uint16 sums
+                cv = builder.zext(cv, vt)
+            t = None
+            for p in range(paths):
+                s = builder.add(srcs[p], off)
+                lo, mid, hi = (a.load(at["B"], builder.add(s, _I64(j))) for j in range(3))
+                step = _add(builder, dt, _min(builder, dt, lo, hi), self.p1)
+                v = _min(builder, dt, _min(builder, dt, mid, step), jumps[p])
+                L = (builder.fsub(builder.fadd(cv, v), pms[p]) if dt == types.float32
+                     else builder.sub(builder.add(cv, v), pms[p]))
+                a.store(L, at["B"], builder.add(builder.add(dsts[p], off), _I64(1)))
+                builder.store(_min(builder, dt, builder.load(self.accs[p]), L), self.accs[p])
+                t = L if t is None else _add(builder, dt, t, L)
+            where = builder.add(co, off)
+            if md != STORE:
+                t = _add(builder, dt, a.load(at["S"], where), t)
+            if md in (STORE, ADD):
+                a.store(t, at["S"], where)
+            elif md in (SUMS, MINS):
+                a.store(t, at["sums"], off)
+                if md == MINS:  # a strictly lower sum: the lane's first d of it
+                    vacc, vidx, dvec = self.vacc, self.vidx, self.dvec
+                    lt = builder.icmp_unsigned("<", t, builder.load(vacc))
+                    builder.store(builder.select(lt, t, builder.load(vacc)), vacc)
+                    builder.store(builder.select(lt, builder.load(dvec), builder.load(vidx)), vidx)
+                    builder.store(builder.add(builder.load(dvec), self.splat(vt.element(lanes))), dvec)
+            else:
+                key = builder.or_(builder.shl(builder.zext(t, kt), _splat(builder, kt, _I32(16))), a.load(at["idx"], off))
+                a.store(key, at["keys"], off)
+                builder.store(_min(builder, types.uint32, builder.load(self.kacc), key), self.kacc)
+        kres = _I32(0xFFFFFFFF)
+        if md == KEYS:
+            kres = _reduce_min(builder, types.uint32, builder.load(self.kacc))
+        elif md == MINS:  # the lowest sum, and the smallest first d of the lanes that hold it
+            v = builder.load(self.vacc)
+            b = _reduce_min(builder, dt, v)
+            at_b = builder.icmp_unsigned("==", v, self.splat(b))
+            d = _reduce_min(builder, dt, builder.select(at_b, builder.load(self.vidx), self.top))
+            kres = builder.or_(builder.shl(builder.zext(b, _I32), _I32(16)), builder.zext(d, _I32))
+        return [_reduce_min(builder, dt, builder.load(acc)) for acc in self.accs], kres
+
+
+def _sweep_types(B, cost, S):
+    """Whether a sweep's arrays have types the kernels take: sums uint16 or float32, cost of that dtype or uint8."""
+    dt = B.dtype
+    return dt in LANES and S.dtype == dt and (cost.dtype == dt or (dt == types.uint16 and cost.dtype == types.uint8))
+
+
 @intrinsic
 def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, sums, idx, npaths, mode, n, ahead):
     """One chain of paths at one pixel, over the first ``n * lanes`` disparities, in one pass.
@@ -131,9 +218,9 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
     (``big`` for p >= npaths), and the smallest key (KEYS) or ``lowest sum << 16 | its d`` (MINS,
     ``0xFFFF << 16`` when n = 0); 0xFFFFFFFF in the other modes.
     """
-    dt = B.dtype
-    if dt not in LANES or S.dtype != dt or not (cost.dtype == dt or (dt == types.uint16 and cost.dtype == types.uint8)):
+    if not _sweep_types(B, cost, S):
         return None
+    dt = B.dtype
     retty = types.Tuple((dt, dt, dt, dt, types.uint32))
     # the modes this dtype can take: KEYS needs uint16 sums, SUMS a buffer of the sums' dtype
     modes = [STORE, ADD] + ([SUMS] if sums.dtype == dt else []) + (
@@ -142,36 +229,18 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
 
     def codegen(context, builder, sig, args):
         ty = sig.args
-        lanes = LANES[dt]
-        a = _Vectors(context, builder, sig, args, lanes)
-        vt, kt = ir.VectorType(context.get_value_type(dt), lanes), ir.VectorType(_I32, lanes)
-
-        def offsets(i):
-            return [context.cast(builder, v, ty[i].dtype, types.intp) for v in cgutils.unpack_tuple(builder, args[i])]
-
-        def splats(i):
-            return [_splat(builder, vt, context.cast(builder, v, ty[i].dtype, dt)) for v in cgutils.unpack_tuple(builder, args[i])]
 
         def scalar(i, to=types.intp):
             return context.cast(builder, args[i], ty[i], to)
 
-        srcs, dsts, pms, jumps = offsets(1), offsets(2), splats(5), splats(6)
+        px = _Pixel(context, builder, sig, args, dict(B=0, cost=3, S=9, keys=10, sums=11, idx=12), dt, cost.dtype,
+                    scalar(7, dt), scalar(8, dt))
+        srcs, dsts = ([context.cast(builder, v, ty[i].dtype, types.intp) for v in cgutils.unpack_tuple(builder, args[i])]
+                      for i in (1, 2))
+        pms, jumps = ([px.splat(context.cast(builder, v, ty[i].dtype, dt)) for v in cgutils.unpack_tuple(builder, args[i])]
+                      for i in (5, 6))
         co, npv, mdv, count, ahead = scalar(4), scalar(13), scalar(14), scalar(15), scalar(16)
-        # the cost and sum of a pixel further on the chain's way, a 64-byte line at a time (the backward
-        # chain walks each row right to left, which the hardware prefetcher of some CPUs, AMD Zen, does not follow)
-        for arg in (3, 9):
-            per_line = 64 // (ty[arg].dtype.bitwidth // 8)
-            lines = builder.udiv(builder.add(builder.mul(count, _I64(lanes)), _I64(per_line - 1)), _I64(per_line))
-            with cgutils.for_range(builder, lines) as loop:
-                a.prefetch(arg, builder.add(ahead, builder.mul(loop.index, _I64(per_line))))
-        p1, bg = (_splat(builder, vt, scalar(i, dt)) for i in (7, 8))
-        sixteen = _splat(builder, kt, _I32(16))
-        accs = [cgutils.alloca_once_value(builder, bg) for _ in range(4)]
-        kacc = cgutils.alloca_once_value(builder, ir.Constant(kt, [0xFFFFFFFF] * lanes))
-        top = ir.Constant(vt, [ir.Undefined] * lanes) if dt == types.float32 else ir.Constant(vt, [(1 << dt.bitwidth) - 1] * lanes)
-        # MINS: per lane the lowest sum so far and its first d (lane l of vector j is d = j * lanes + l)
-        lane_d = ir.Constant(vt, list(range(lanes)))
-        vacc, vidx, dvec = (cgutils.alloca_once_value(builder, v) for v in (top, lane_d, lane_d))
+        res = [cgutils.alloca_once_value(builder, scalar(8, dt)) for _ in range(4)]
         kres = cgutils.alloca_once_value(builder, _I32(0xFFFFFFFF))
         done = builder.append_basic_block("chain_pixel.done")
         switch = builder.switch(builder.add(builder.mul(npv, _I64(4)), mdv), done)  # one variant per paths and mode
@@ -180,52 +249,98 @@ def chain_pixel(typingctx, B, src, dst, cost, co, pm, jump, P1, big, S, keys, su
                 block = builder.append_basic_block(f"chain_pixel.{paths}.{md}")
                 switch.add_case(_I64(paths * 4 + md), block)
                 builder.position_at_end(block)
-                with cgutils.for_range(builder, count) as loop:
-                    off = builder.mul(loop.index, _I64(lanes))
-                    cv = a.load(3, builder.add(co, off))
-                    if cost.dtype != dt:  # uint8 costs, uint16 sums
-                        cv = builder.zext(cv, vt)
-                    t = None
-                    for p in range(paths):
-                        s = builder.add(srcs[p], off)
-                        lo, mid, hi = (a.load(0, builder.add(s, _I64(j))) for j in range(3))
-                        step = _add(builder, dt, _min(builder, dt, lo, hi), p1)
-                        v = _min(builder, dt, _min(builder, dt, mid, step), jumps[p])
-                        L = (builder.fsub(builder.fadd(cv, v), pms[p]) if dt == types.float32
-                             else builder.sub(builder.add(cv, v), pms[p]))
-                        a.store(L, 0, builder.add(builder.add(dsts[p], off), _I64(1)))
-                        builder.store(_min(builder, dt, builder.load(accs[p]), L), accs[p])
-                        t = L if t is None else _add(builder, dt, t, L)
-                    at = builder.add(co, off)
-                    if md != STORE:
-                        t = _add(builder, dt, a.load(9, at), t)
-                    if md in (STORE, ADD):
-                        a.store(t, 9, at)
-                    elif md in (SUMS, MINS):
-                        a.store(t, 11, off)
-                        if md == MINS:  # a strictly lower sum: the lane's first d of it
-                            lt = builder.icmp_unsigned("<", t, builder.load(vacc))
-                            builder.store(builder.select(lt, t, builder.load(vacc)), vacc)
-                            builder.store(builder.select(lt, builder.load(dvec), builder.load(vidx)), vidx)
-                            builder.store(builder.add(builder.load(dvec), _splat(builder, vt, vt.element(lanes))), dvec)
-                    else:
-                        key = builder.or_(builder.shl(builder.zext(t, kt), sixteen), a.load(12, off))
-                        a.store(key, 10, off)
-                        builder.store(_min(builder, types.uint32, builder.load(kacc), key), kacc)
-                if md == KEYS:
-                    builder.store(_reduce_min(builder, types.uint32, builder.load(kacc)), kres)
-                elif md == MINS:  # the lowest sum, and the smallest first d of the lanes that hold it
-                    v = builder.load(vacc)
-                    b = _reduce_min(builder, dt, v)
-                    at_b = builder.icmp_unsigned("==", v, _splat(builder, vt, b))
-                    d = _reduce_min(builder, dt, builder.select(at_b, builder.load(vidx), top))
-                    builder.store(builder.or_(builder.shl(builder.zext(b, _I32), _I32(16)), builder.zext(d, _I32)), kres)
+                ms, kb = px.emit(paths, md, srcs, dsts, pms, jumps, co, count, ahead)
+                for slot, m in zip(res, ms):
+                    builder.store(m, slot)
+                builder.store(kb, kres)
                 builder.branch(done)
         builder.position_at_end(done)
-        out = [_reduce_min(builder, dt, builder.load(acc)) for acc in accs]
-        return context.make_tuple(builder, retty, out + [builder.load(kres)])
+        return context.make_tuple(builder, retty, [builder.load(r) for r in res] + [builder.load(kres)])
 
     return retty(B, src, dst, cost, co, pm, jump, P1, big, S, keys, sums, idx, npaths, mode, n, ahead), codegen
+
+
+@intrinsic
+def chain_row(typingctx, B, cost, S, sums, M, pr, best, below, above, P1, big, geometry, ph, npaths, mode):
+    """A whole image row of one chain: :func:`chain_pixel` at each pixel, in the chain's order, for the
+    modes STORE, ADD and MINS over ``D = n * lanes`` disparities (no tail), with the pixel loop's
+    bookkeeping (offsets, the predecessors' minima, the jumps) done here too, so none of it goes back
+    and forth through numba's pixel loop. ``geometry`` = (W, D, Dp, Wp, forward, row, cb0, pb0, ahead)
+    as :func:`gstereo.sgm.aggregate._sweep` defines them (``row`` = y * W, ``ahead``: the prefetch
+    distance in elements); ``M`` the minima (flat), ``pr`` the row's P2 (path j at j * W), ``ph`` the
+    horizontal predecessor's minimum at the row's start. MINS writes each pixel's winner key and the
+    sums at the winner's d -+ 1 (clamped to the range) to ``best``, ``below``, ``above`` at its column;
+    the WTA itself is the caller's."""
+    dt = B.dtype
+    if (not _sweep_types(B, cost, S) or not sums.dtype == M.dtype == pr.dtype == below.dtype == above.dtype == dt
+            or best.dtype != types.uint32 or not isinstance(geometry, types.UniTuple)):
+        return None
+    modes = [STORE, ADD] + ([MINS] if dt == types.uint16 else [])
+
+    def codegen(context, builder, sig, args):
+        ty = sig.args
+
+        def scalar(i, to=types.intp):
+            return context.cast(builder, args[i], ty[i], to)
+
+        px = _Pixel(context, builder, sig, args, dict(B=0, cost=1, S=2, sums=3), dt, cost.dtype, scalar(9, dt), scalar(10, dt))
+        a, et = px.a, context.get_value_type(dt)
+        W, D, Dp, Wp, fw, row, cb0, pb0, ahead_d = (context.cast(builder, v, ty[11].dtype, types.intp)
+                                                     for v in cgutils.unpack_tuple(builder, args[11]))
+        forward = builder.icmp_unsigned("!=", fw, _I64(0))
+        npv, mdv = scalar(13), scalar(14)
+        M_, pr_, best_, below_, above_ = (context.make_array(ty[i])(context, builder, args[i]).data for i in (4, 5, 6, 7, 8))
+        ph = cgutils.alloca_once_value(builder, scalar(12, dt))
+        sums_ = context.make_array(ty[3])(context, builder, args[3]).data
+        one, two = _I64(1), _I64(2)
+        done = builder.append_basic_block("chain_row.done")
+        switch = builder.switch(builder.add(builder.mul(npv, _I64(4)), mdv), done)
+        for paths in (2, 4):
+            ndir = paths - 1
+            for md in modes:
+                block = builder.append_basic_block(f"chain_row.{paths}.{md}")
+                switch.add_case(_I64(paths * 4 + md), block)
+                builder.position_at_end(block)
+                count = builder.udiv(D, _I64(px.lanes))
+                hb = builder.add(cb0, builder.mul(_I64(ndir), Wp))
+                with cgutils.for_range(builder, W) as loop:
+                    t = loop.index
+                    x = builder.select(forward, t, builder.sub(builder.sub(W, one), t))
+                    c = builder.add(x, one)
+                    co = builder.mul(builder.add(row, x), D)
+                    ahead = builder.select(forward, builder.add(co, ahead_d), builder.sub(co, ahead_d))
+                    odd = builder.and_(t, one)
+                    rh = builder.mul(builder.add(hb, builder.add(one, odd)), Dp)
+                    prev = builder.select(builder.icmp_unsigned("==", t, _I64(0)), _I64(0), builder.sub(two, odd))
+                    sh = builder.mul(builder.add(hb, prev), Dp)
+                    # the paths from the previous row: vertical, then (8 paths) the diagonals from x - 1 and x + 1
+                    cols = [builder.add(cb0, c)]
+                    pcols = [builder.add(pb0, c)]
+                    if ndir == 3:
+                        cols += [builder.add(cols[0], Wp), builder.add(cols[0], builder.mul(Wp, two))]
+                        pcols += [builder.sub(builder.add(pcols[0], Wp), one), builder.add(builder.add(pcols[0], builder.mul(Wp, two)), one)]
+                    pm = [builder.load(builder.gep(M_, [pc])) for pc in pcols] + [builder.load(ph)]
+                    jump = [_add(builder, dt, m, builder.load(builder.gep(pr_, [builder.add(builder.mul(_I64(j), W), x)])))
+                            for j, m in enumerate(pm)]
+                    srcs = [builder.mul(pc, Dp) for pc in pcols] + [sh]
+                    dsts = [builder.mul(cc, Dp) for cc in cols] + [rh]
+                    ms, kb = px.emit(paths, md, srcs, dsts, [px.splat(v) for v in pm], [px.splat(v) for v in jump],
+                                     co, count, ahead)
+                    for cc, m in zip(cols, ms):
+                        builder.store(m, builder.gep(M_, [cc]))
+                    builder.store(ms[ndir], ph)
+                    if md == MINS:
+                        bd = builder.zext(builder.trunc(kb, ir.IntType(16)), _I64)
+                        lo = builder.sub(bd, builder.zext(builder.icmp_unsigned("!=", bd, _I64(0)), _I64))
+                        hi = builder.add(bd, builder.zext(builder.icmp_unsigned("<", builder.add(bd, one), D), _I64))
+                        builder.store(kb, builder.gep(best_, [x]))
+                        builder.store(builder.load(builder.gep(sums_, [lo])), builder.gep(below_, [x]))
+                        builder.store(builder.load(builder.gep(sums_, [hi])), builder.gep(above_, [x]))
+                builder.branch(done)
+        builder.position_at_end(done)
+        return context.get_dummy_value()
+
+    return types.void(B, cost, S, sums, M, pr, best, below, above, P1, big, geometry, ph, npaths, mode), codegen
 
 
 @intrinsic
