@@ -28,14 +28,14 @@ from numba.np.numpy_support import as_dtype
 
 from ..errors import GStereoError
 from .modulate import rounding_mode
-from .simd import ADD, KEYS, MINS, STORE, SUMS, chain_pixel, chain_row, lanes
+from .simd import ADD, KEYS, MINS, STORE, SUMS, VECTOR_BYTES, chain_pixel, chain_row, lanes
 from .workspace import aligned_empty, buffer
 from .wta import wta_pixel, wta_winner
 
 # Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
 # kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
 # recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
-KERNEL_SOURCES = {"simd.py": "b1e852b8832e463d", "wta.py": "e4c2c3eb787ff5a7"}
+KERNEL_SOURCES = {"simd.py": "b98d8cabc10ca94b", "wta.py": "e4c2c3eb787ff5a7"}
 
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
@@ -141,7 +141,8 @@ def _chain_sum(B, rows, ndir, d, P1):
 
 
 @njit(cache=True, fastmath={"nnan", "ninf", "nsz", "arcp", "afn"})  # no reassociation: fixed float sums
-def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpixel, top, packed, B, M, idx, want_right):
+def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpixel, top, packed, B, M, idx, want_right,
+           inplace):
     """Sweep rows ``i0 <= i < i1`` of one chain (row ``i`` from the top when ``forward``, else
     from the bottom) through its ``ndir + 1`` paths: forward = left->right plus the paths from
     the row above, backward = right->left plus those from below. At each pixel their sum is
@@ -150,33 +151,44 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     (``right`` only when ``want_right``): the full sum is never stored. ``top``: a value above every summed cost.
 
     Scratch of the chain (kept between calls, so a chain can stop at a row and go on later):
-    ``B`` (2, K, W + 2, >= D + 2) with K = ndir + 1: per row parity (current and previous image
-    row) and path (j < ndir the paths from the previous row: vertical, then the predecessors at
-    x - 1 and x + 1), the costs of image column x at column x + 1, values at 1..D between two
-    sentinels ``big`` that never win a minimum; the horizontal path (j = ndir) writes its columns 1
-    and 2 in turn (a pixel's predecessor is the one just written: faster than a row of them,
-    which went out to L3), its first pixel reading column 0. Columns 0 and W + 1, and
-    every column before the first row, hold zeros and minimum 0: a path's first pixel then gets
-    ``L = C`` from the recurrence, with no test in the pixel loop. ``M`` (2, K, W + 2): the minima
-    of the paths from the previous row (the horizontal one's is carried along the row). WTA:
+    ``B`` (columns, >= D + 2): columns of a path's costs at one image column, values at 1..D between
+    two sentinels ``big`` that never win a minimum; ``M`` (columns,): their minima. Two layouts (K =
+    ndir + 1), the same from the first call to the second:
+    - rows by parity: columns ``(parity * K + j) * (W + 2) + x + 1`` hold image column x of path j
+      (j < ndir the paths from the previous row: vertical, then the predecessors at x - 1 and x + 1)
+      in the current or the previous image row; the horizontal path (j = ndir) writes its columns
+      1 and 2 in turn (a pixel's predecessor is the one just written: faster than a row of them,
+      which went out to L3), its first pixel reading column 0.
+    - in place (``inplace``: every row of both calls in :func:`.simd.chain_row`, which reads each
+      vector of a predecessor before writing the one before it): a pixel's new costs overwrite the
+      predecessor it read, which no other pixel reads. The vertical path at columns ``x + 1``, the
+      diagonals from x -+ 1 at ``W + 2 + H - i + x + 1`` and ``2 (W + 2) + H + i + x + 1`` (chain row i:
+      they move one column a row), the horizontal path's three columns after them: half the scratch
+      streams through the caches, and no line is fetched only to be overwritten (by hand, paired: the
+      sweeps 0.85x of the layout by parity).
+    The image borders' columns, and every column before the first row, hold zeros and minimum 0: a
+    path's first pixel then gets ``L = C`` from the recurrence, with no test in the pixel loop (the
+    horizontal path's minimum is carried along the row from 0). WTA:
     uint16 sums (``packed``) have their winner found as they are written (no right view: the lowest
     sum and its smallest d; with it: keys ``sum << 16 | d``, ``idx`` = arange(D) uint32, whose
     minima the right view's pixels take here), the left disparities from :func:`wta_winner` after
-    the row (in the pixel loop its float64 division was slower); float32 ones go through :func:`wta_pixel`. Its arrays are allocated here, not
-    views of one shared array: a call passing an array updates its refcount atomically (a full
+    the row (in the pixel loop its float64 division was slower); float32 ones go through
+    :func:`wta_pixel`. Its arrays are allocated here, not views of one shared array: a call passing an array updates its refcount atomically (a full
     memory barrier, which waits for the sweep's pending stores), and two threads updating the same
     count serialise on its cache line (``benchmarks/bench_kernels.py`` on two threads shows it).
     Elsewhere arrays are indexed directly, with no helper calls or views in the pixel loop. A
     pixel's paths and their sum are one pass of :func:`.simd.chain_pixel` over the whole vectors
     of disparities (the cost loaded once for all paths, the new costs summed in registers), the
-    rest :func:`_path_tail` and the scalar sum after it.
+    rest :func:`_path_tail` and the scalar sum after it; a row of whole vectors without a per-pixel
+    WTA is one call of :func:`.simd.chain_row`.
     """
     H, W, D = cost.shape
     K = ndir + 1
     Wp, Dp = W + 2, B.shape[-1]
-    C, Sf, Bf, Mf = cost.reshape(-1), S.reshape(-1), B.reshape(-1), M.reshape(-1)
+    C, Sf, Bf, Mf = cost.reshape(-1), S.reshape(-1), B.reshape(-1), M
     base, hdir = (2, 0) if forward else (5, 1)
-    one, two, uD, uDp, uW, uWp = np.uint64(1), np.uint64(2), np.uint64(D), np.uint64(Dp), np.uint64(W), np.uint64(Wp)
+    zero, one, two = np.uint64(0), np.uint64(1), np.uint64(2)
+    uD, uDp, uH, uW, uWp = np.uint64(D), np.uint64(Dp), np.uint64(H), np.uint64(W), np.uint64(Wp)
     s, keys = np.empty(D, S.dtype), np.empty(D, np.uint32)
     best_q, arg_q, key_q = np.empty(W, S.dtype), np.zeros(W, np.int32), np.empty(W, np.uint32)
     pr = np.empty(K * W, p2.dtype)  # the row's P2 of the chain's paths, path j at j * W
@@ -192,7 +204,7 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
         if mode == WTA:
             best_q[:] = top
             key_q[:] = 0xFFFFFFFF
-        ph = M[cur, ndir, 0 if forward else W + 1]  # the horizontal predecessor's minimum, carried along the row
+        ph = _cast(0, P1)  # the horizontal predecessor's minimum, carried along the row (before it: 0)
         # The P2 of this row, copied at once: read pixel by pixel, four planes of the maps are slow
         # streams (2 bytes a pixel) beside the sweep's fast ones, which the hardware prefetcher
         # leaves alone; each new cache line of them then waited on memory.
@@ -209,7 +221,13 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
         hb = cb0 + np.uint64(ndir) * uWp
         row = np.uint64(y) * uW
         if whole:
-            geometry = (uW, uD, uDp, uWp, np.uint64(forward), row, cb0, pb0, np.uint64(AHEAD * D))
+            ui, at = np.uint64(i), np.uint64(AHEAD * D)
+            if inplace:  # the vertical path's columns stay; the diagonals' move one column a row, against x
+                d1, d2 = uWp + uH - ui, two * uWp + uH + ui
+                geometry = (uW, uD, uDp, np.uint64(forward), row, at, np.uint64(3 * Wp + 2 * H if ndir == 3 else Wp),
+                            zero, d1, d2, zero, d1, d2)
+            else:
+                geometry = (uW, uD, uDp, np.uint64(forward), row, at, hb, cb0, cb1, cb2, pb0, pb1, pb2)
             chain_row(Bf, C, Sf, s, Mf, pr, kb_r, below_r, above_r, P1, big, geometry, ph, ndir + 1, what)
         for t in range(0 if whole else W):  # the pixel loop of the other cases
             x = t if forward else W - 1 - t
@@ -285,14 +303,15 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
 
 
 @njit(cache=True, parallel=True)
-def _chains(cost, P1, p2, ndir, big, rows, mode, S_fw, S_bw, left, right, subpixel, top, packed, B, M, idx, want_right):
+def _chains(cost, P1, p2, ndir, big, rows, mode, S_fw, S_bw, left, right, subpixel, top, packed, B, M, idx, want_right,
+            inplace):
     """Rows ``rows[g, 0] <= i < rows[g, 1]`` of the forward chain (g = 0) and of the backward
     chain (g = 1), on two threads (one thread: one after the other, same result), into
     ``S_fw`` and ``S_bw``. The scratch arrays are :func:`_sweep`'s, one per chain along their
     first axis. One call site: the parallel wrapper compiles the sweep once."""
     for g in prange(2):
         _sweep(cost, P1, p2, ndir, g == 0, big, rows[g, 0], rows[g, 1], mode, S_fw if g == 0 else S_bw,
-               left, right, subpixel, top, packed, B[g], M[g], idx, want_right)
+               left, right, subpixel, top, packed, B[g], M[g], idx, want_right, inplace)
 
 
 def sum_dtype(cost_dtype) -> np.dtype:
@@ -346,33 +365,37 @@ def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel, want_right=Tru
     after the join between the two :func:`_chains` calls, goes on over the other half, where
     the other chain's sum waits, with ``mode`` (ADD or WTA). Without ``split`` each chain
     stores its sum over all rows, into ``S1`` and ``S2``. Scratch (this thread's, reused from call
-    to call: :func:`.workspace.buffer`; kept by the chains between their two calls): per chain a
-    2 x (ndir + 1) x (W + 2) x (D + 2, rounded up to 16) buffer of the sums' dtype (2.9 MB at
-    W = 1242, D = 128, uint16) plus a few rows. Returns (left, right),
+    to call: :func:`.workspace.buffer`; kept by the chains between their two calls): per chain
+    2 x (ndir + 1) x (W + 2) columns of D + 2 values (rounded up to 16), of the sums' dtype (2.9 MB at
+    W = 1242, D = 128, uint16), or 3 (W + 2) + 2 H + 3 in place (1.5 MB at H = 375), plus a few rows. Returns (left, right),
     (H, W) float32 when ``mode`` is WTA (right None unless ``want_right``)."""
     H, W, D = cost.shape
     ndir = 3 if paths == 8 else 1
     K, dt = ndir + 1, sum_dtype(cost.dtype)
-    # per chain: (parity, path, column, sentinel + D + sentinel, padded so that every row's
-    # values start a 32-byte boundary)
-    B = buffer("sweep_paths", (2, 2, K, W + 2, (D + 2 + 15) // 16 * 16), dt, 32, lead=1)
+    packed = dt == np.uint16
+    # in place where both calls sweep whole rows (.simd.chain_row): whole vectors, and no per-pixel WTA
+    last = STORE if not split else mode if mode != WTA else (MINS if packed and not want_right else KEYS)
+    inplace = D % (VECTOR_BYTES // dt.itemsize) == 0 and last in (STORE, ADD, MINS)
+    # per chain: columns (see _sweep) of sentinel + D + sentinel values, padded so that every column's
+    # values start a 32-byte boundary, and one more column (chain_row reads a vector past the last)
+    cols = (3 * (W + 2) + 2 * H + 3 if ndir == 3 else W + 5) if inplace else 2 * K * (W + 2)
+    B = buffer("sweep_paths", (2, cols + 1, (D + 2 + 15) // 16 * 16), dt, 32, lead=1)
     B[...] = big
     B[..., 1 : D + 1] = 0
-    M = buffer("sweep_minima", (2, 2, K, W + 2), dt)
+    M = buffer("sweep_minima", (2, cols + 1), dt)
     M[...] = 0
     shape = (H, W) if mode == WTA else (1, 1)
     left, right = np.empty(shape, np.float32), np.empty(shape if want_right else (1, 1), np.float32)
-    packed = dt == np.uint16
     top = np.uint16(0xFFFF) if packed else np.float32(3e38)
     scratch = (B, M, np.arange(D, dtype=np.uint32))
     m = (H + 1) // 2 if split else H  # rows of the first call, forward and backward chain
     n = H - m if split else H
     p1 = dt.type(P1)
     _chains(cost, p1, p2, ndir, big, np.array([[0, m], [0, n]]), STORE, S1, S1 if split else S2,
-            left, right, False, top, packed, *scratch, want_right)
+            left, right, False, top, packed, *scratch, want_right, inplace)
     if split:
         _chains(cost, p1, p2, ndir, big, np.array([[m, H], [n, H]]), mode, S1, S1,
-                left, right, bool(subpixel), top, packed, *scratch, want_right)
+                left, right, bool(subpixel), top, packed, *scratch, want_right, inplace)
     return left, (right if want_right or mode != WTA else None)
 
 

@@ -134,9 +134,13 @@ class _Pixel:
     def splat(self, x):
         return _splat(self.builder, self.vt, x)
 
-    def emit(self, paths, md, srcs, dsts, pms, jumps, co, count, ahead):
+    def emit(self, paths, md, srcs, dsts, pms, jumps, co, count, ahead, whole=False):
         """Returns (the 4 paths' minima, ``big`` past ``paths``; the key result, i32) as :func:`chain_pixel`'s.
-        ``pms``, ``jumps``: vectors; offsets: intp values."""
+        ``pms``, ``jumps``: vectors; offsets: intp values. ``whole``: the ``count`` vectors are all the
+        disparities, between the sentinels ``big`` at 0 and D + 1 of each src (and one vector past D + 1
+        is readable): each predecessor vector is then loaded once, aligned, and its neighbours at d -+ 1
+        are shuffled from it and the vectors beside it (which are loaded anyway, or the sentinel), where
+        two loads crossing cache lines had taken twice a load's slots."""
         builder, a, dt, lanes, at, vt, kt = self.builder, self.a, self.dt, self.lanes, self.at, self.vt, self.kt
         # the cost and sum of a pixel further on the chain's way, a 64-byte line at a time (the backward
         # chain walks each row right to left, which the hardware prefetcher of some CPUs, AMD Zen, does not follow)
@@ -150,6 +154,11 @@ class _Pixel:
         builder.store(ir.Constant(kt, [0xFFFFFFFF] * lanes), self.kacc)
         for slot, v in zip((self.vacc, self.vidx, self.dvec), (self.top, self.lane_d, self.lane_d)):
             builder.store(v, slot)
+        if whole:  # per path the vector before this one (the sentinel first) and this one
+            prevs = [cgutils.alloca_once_value(builder, self.bg) for _ in range(paths)]
+            curs = [cgutils.alloca_once_value(builder, a.load(at["B"], builder.add(srcs[p], _I64(1)))) for p in range(paths)]
+            n = self.lanes
+            down, up = (ir.Constant(ir.VectorType(_I32, n), [k + i for i in range(n)]) for k in (n - 1, 1))  # d - 1, d + 1
         with cgutils.for_range(builder, count) as loop:
             off = builder.mul(loop.index, _I64(lanes))
             cv = a.load(at["cost"], builder.add(co, off))
@@ -158,7 +167,13 @@ class _Pixel:
             t = None
             for p in range(paths):
                 s = builder.add(srcs[p], off)
-                lo, mid, hi = (a.load(at["B"], builder.add(s, _I64(j))) for j in range(3))
+                if whole:
+                    mid, nxt = builder.load(curs[p]), a.load(at["B"], builder.add(s, _I64(1 + lanes)))
+                    lo, hi = builder.shuffle_vector(builder.load(prevs[p]), mid, down), builder.shuffle_vector(mid, nxt, up)
+                    builder.store(mid, prevs[p])
+                    builder.store(nxt, curs[p])
+                else:
+                    lo, mid, hi = (a.load(at["B"], builder.add(s, _I64(j))) for j in range(3))
                 step = _add(builder, dt, _min(builder, dt, lo, hi), self.p1)
                 v = _min(builder, dt, _min(builder, dt, mid, step), jumps[p])
                 L = (builder.fsub(builder.fadd(cv, v), pms[p]) if dt == types.float32
@@ -265,12 +280,15 @@ def chain_row(typingctx, B, cost, S, sums, M, pr, best, below, above, P1, big, g
     """A whole image row of one chain: :func:`chain_pixel` at each pixel, in the chain's order, for the
     modes STORE, ADD and MINS over ``D = n * lanes`` disparities (no tail), with the pixel loop's
     bookkeeping (offsets, the predecessors' minima, the jumps) done here too, so none of it goes back
-    and forth through numba's pixel loop. ``geometry`` = (W, D, Dp, Wp, forward, row, cb0, pb0, ahead)
-    as :func:`gstereo.sgm.aggregate._sweep` defines them (``row`` = y * W, ``ahead``: the prefetch
-    distance in elements); ``M`` the minima (flat), ``pr`` the row's P2 (path j at j * W), ``ph`` the
+    and forth through numba's pixel loop. ``geometry`` = (W, D, Dp, forward, row, ahead, hb, dst_0, dst_1,
+    dst_2, src_0, src_1, src_2), in :func:`gstereo.sgm.aggregate._sweep`'s scratch layout: ``row`` = y * W,
+    ``ahead`` the prefetch distance in elements, ``hb`` the horizontal path's first column (its slots),
+    image column c's path j (the vertical one, then the diagonals) written at column ``dst_j + c + 1`` of
+    ``B`` (of Dp values each) and ``M`` (the minima), its predecessor read at ``src_j + c + 1`` (both the same
+    column where the sweep updates the rows in place). ``pr`` the row's P2 (path j at j * W), ``ph`` the
     horizontal predecessor's minimum at the row's start. MINS writes each pixel's winner key and the
     sums at the winner's d -+ 1 (clamped to the range) to ``best``, ``below``, ``above`` at its column;
-    the WTA itself is the caller's."""
+    the WTA itself is the caller's. One vector past the last column is read (not used): ``B`` needs it."""
     dt = B.dtype
     if (not _sweep_types(B, cost, S) or not sums.dtype == M.dtype == pr.dtype == below.dtype == above.dtype == dt
             or best.dtype != types.uint32 or not isinstance(geometry, types.UniTuple)):
@@ -285,8 +303,8 @@ def chain_row(typingctx, B, cost, S, sums, M, pr, best, below, above, P1, big, g
 
         px = _Pixel(context, builder, sig, args, dict(B=0, cost=1, S=2, sums=3), dt, cost.dtype, scalar(9, dt), scalar(10, dt))
         a, et = px.a, context.get_value_type(dt)
-        W, D, Dp, Wp, fw, row, cb0, pb0, ahead_d = (context.cast(builder, v, ty[11].dtype, types.intp)
-                                                     for v in cgutils.unpack_tuple(builder, args[11]))
+        W, D, Dp, fw, row, ahead_d, hb, *bases = (context.cast(builder, v, ty[11].dtype, types.intp)
+                                                  for v in cgutils.unpack_tuple(builder, args[11]))
         forward = builder.icmp_unsigned("!=", fw, _I64(0))
         npv, mdv = scalar(13), scalar(14)
         M_, pr_, best_, below_, above_ = (context.make_array(ty[i])(context, builder, args[i]).data for i in (4, 5, 6, 7, 8))
@@ -302,7 +320,6 @@ def chain_row(typingctx, B, cost, S, sums, M, pr, best, below, above, P1, big, g
                 switch.add_case(_I64(paths * 4 + md), block)
                 builder.position_at_end(block)
                 count = builder.udiv(D, _I64(px.lanes))
-                hb = builder.add(cb0, builder.mul(_I64(ndir), Wp))
                 with cgutils.for_range(builder, W) as loop:
                     t = loop.index
                     x = builder.select(forward, t, builder.sub(builder.sub(W, one), t))
@@ -314,18 +331,15 @@ def chain_row(typingctx, B, cost, S, sums, M, pr, best, below, above, P1, big, g
                     prev = builder.select(builder.icmp_unsigned("==", t, _I64(0)), _I64(0), builder.sub(two, odd))
                     sh = builder.mul(builder.add(hb, prev), Dp)
                     # the paths from the previous row: vertical, then (8 paths) the diagonals from x - 1 and x + 1
-                    cols = [builder.add(cb0, c)]
-                    pcols = [builder.add(pb0, c)]
-                    if ndir == 3:
-                        cols += [builder.add(cols[0], Wp), builder.add(cols[0], builder.mul(Wp, two))]
-                        pcols += [builder.sub(builder.add(pcols[0], Wp), one), builder.add(builder.add(pcols[0], builder.mul(Wp, two)), one)]
+                    cols = [builder.add(bases[j], c) for j in range(ndir)]
+                    pcols = [builder.add(bases[3 + j], c) for j in range(ndir)]
                     pm = [builder.load(builder.gep(M_, [pc])) for pc in pcols] + [builder.load(ph)]
                     jump = [_add(builder, dt, m, builder.load(builder.gep(pr_, [builder.add(builder.mul(_I64(j), W), x)])))
                             for j, m in enumerate(pm)]
                     srcs = [builder.mul(pc, Dp) for pc in pcols] + [sh]
                     dsts = [builder.mul(cc, Dp) for cc in cols] + [rh]
                     ms, kb = px.emit(paths, md, srcs, dsts, [px.splat(v) for v in pm], [px.splat(v) for v in jump],
-                                     co, count, ahead)
+                                     co, count, ahead, whole=True)
                     for cc, m in zip(cols, ms):
                         builder.store(m, builder.gep(M_, [cc]))
                     builder.store(ms[ndir], ph)
