@@ -19,7 +19,7 @@ reference (``benchmarks/bench_rsgm_reference.py``).
 
 The hot loops are numba ``@njit(cache=True)`` (the first call compiles, then they are cached).
 Each thread keeps the arrays of its last call (:mod:`.workspace`: the cost and forward sum
-volumes, about 240 MB at 375x1242 with D=128, the P2 maps and the sweeps' scratch, 13 MB) for the
+volumes, about 240 MB at 375x1242 with D=128, the P2 maps and the sweeps' scratch, 10 MB) for the
 next call of the same size: fresh arrays of that size would cost page faults on every call
 (``benchmarks/bench_sgm.py``). :func:`clear_workspace` frees them.
 """

@@ -9,7 +9,9 @@ their sum in one pass over ``n`` vectors of ``lanes`` disparities (:data:`LANES`
 the cost once for all paths, with no checks: the caller passes ranges that do not overlap and
 handles the disparities past ``n * lanes`` itself. Element-wise the arithmetic is the scalar
 code's in the same order (uint16 wraps; float32 adds without reassociation), so results are
-bit-identical to it.
+bit-identical to it. :func:`chain_row` runs a whole image row of a chain in one kernel (the pixel
+loop's offsets and minima too), loading each predecessor vector once and shuffling its neighbours at
+d -+ 1 from it, which lets the sweep update its scratch in place.
 
 Arrays are 1-D C-contiguous; offsets are element indices. The files inlining these carry this
 file's digest (``KERNEL_SOURCES``), so that numba's cache of theirs, keyed on their own text,
