@@ -35,7 +35,7 @@ from .wta import wta_pixel, wta_winner
 # Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
 # kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
 # recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
-KERNEL_SOURCES = {"simd.py": "2a5833bca41b719a", "wta.py": "e4c2c3eb787ff5a7"}
+KERNEL_SOURCES = {"simd.py": "cddbd6de330cec10", "wta.py": "e4c2c3eb787ff5a7"}
 
 # left->right, right->left, top->bottom, top-left->, top-right->, bottom->top, bottom-left->, bottom-right->
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1))
@@ -173,9 +173,10 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     sum and its smallest d; with it: keys ``sum << 16 | d``, ``idx`` = arange(D) uint32, whose
     minima the right view's pixels take here), the left disparities from :func:`wta_winner` after
     the row (in the pixel loop its float64 division was slower); float32 ones go through
-    :func:`wta_pixel`. Its arrays are allocated here, not views of one shared array: a call passing an array updates its refcount atomically (a full
-    memory barrier, which waits for the sweep's pending stores), and two threads updating the same
-    count serialise on its cache line (``benchmarks/bench_kernels.py`` on two threads shows it).
+    :func:`wta_pixel`. Its arrays are allocated here, not views of one shared array: a call passing
+    an array updates its refcount atomically (a full memory barrier, which waits for the sweep's
+    pending stores), and two threads updating the same count serialise on its cache line
+    (``benchmarks/bench_kernels.py`` on two threads shows it).
     Elsewhere arrays are indexed directly, with no helper calls or views in the pixel loop. A
     pixel's paths and their sum are one pass of :func:`.simd.chain_pixel` over the whole vectors
     of disparities (the cost loaded once for all paths, the new costs summed in registers), the
@@ -367,8 +368,8 @@ def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel, want_right=Tru
     stores its sum over all rows, into ``S1`` and ``S2``. Scratch (this thread's, reused from call
     to call: :func:`.workspace.buffer`; kept by the chains between their two calls): per chain
     2 x (ndir + 1) x (W + 2) columns of D + 2 values (rounded up to 16), of the sums' dtype (2.9 MB at
-    W = 1242, D = 128, uint16), or 3 (W + 2) + 2 H + 3 in place (1.5 MB at H = 375), plus a few rows. Returns (left, right),
-    (H, W) float32 when ``mode`` is WTA (right None unless ``want_right``)."""
+    W = 1242, D = 128, uint16), or 3 (W + 2) + 2 H + 4 in place (1.3 MB at H = 375), plus a few rows.
+    Returns (left, right), (H, W) float32 when ``mode`` is WTA (right None unless ``want_right``)."""
     H, W, D = cost.shape
     ndir = 3 if paths == 8 else 1
     K, dt = ndir + 1, sum_dtype(cost.dtype)

@@ -14,7 +14,7 @@ from .simd import hamming_planes
 # Numba keys its cache of this file's compiled functions on this file's text alone, and they inline
 # kernels from the files below: their digests (sha256, 16 hex digits) make an edit or upgrade there
 # recompile them here. tests/test_sgm.py::test_cached_kernels_name_their_sources checks them.
-KERNEL_SOURCES = {"modulate.py": "6d9ce72ee1894db0", "simd.py": "2a5833bca41b719a"}
+KERNEL_SOURCES = {"modulate.py": "6d9ce72ee1894db0", "simd.py": "cddbd6de330cec10"}
 
 _M1 = np.uint64(0x5555555555555555)
 _M2 = np.uint64(0x3333333333333333)

@@ -159,8 +159,7 @@ class _Pixel:
         if whole:  # per path the vector before this one (the sentinel first) and this one
             prevs = [cgutils.alloca_once_value(builder, self.bg) for _ in range(paths)]
             curs = [cgutils.alloca_once_value(builder, a.load(at["B"], builder.add(srcs[p], _I64(1)))) for p in range(paths)]
-            n = self.lanes
-            down, up = (ir.Constant(ir.VectorType(_I32, n), [k + i for i in range(n)]) for k in (n - 1, 1))  # d - 1, d + 1
+            down, up = (ir.Constant(ir.VectorType(_I32, lanes), [k + i for i in range(lanes)]) for k in (lanes - 1, 1))  # d -+ 1
         with cgutils.for_range(builder, count) as loop:
             off = builder.mul(loop.index, _I64(lanes))
             cv = a.load(at["cost"], builder.add(co, off))
@@ -304,14 +303,13 @@ def chain_row(typingctx, B, cost, S, sums, M, pr, best, below, above, P1, big, g
             return context.cast(builder, args[i], ty[i], to)
 
         px = _Pixel(context, builder, sig, args, dict(B=0, cost=1, S=2, sums=3), dt, cost.dtype, scalar(9, dt), scalar(10, dt))
-        a, et = px.a, context.get_value_type(dt)
         W, D, Dp, fw, row, ahead_d, hb, *bases = (context.cast(builder, v, ty[11].dtype, types.intp)
                                                   for v in cgutils.unpack_tuple(builder, args[11]))
         forward = builder.icmp_unsigned("!=", fw, _I64(0))
         npv, mdv = scalar(13), scalar(14)
-        M_, pr_, best_, below_, above_ = (context.make_array(ty[i])(context, builder, args[i]).data for i in (4, 5, 6, 7, 8))
+        sums_, M_, pr_, best_, below_, above_ = (context.make_array(ty[i])(context, builder, args[i]).data
+                                                 for i in (3, 4, 5, 6, 7, 8))
         ph = cgutils.alloca_once_value(builder, scalar(12, dt))
-        sums_ = context.make_array(ty[3])(context, builder, args[3]).data
         one, two = _I64(1), _I64(2)
         done = builder.append_basic_block("chain_row.done")
         switch = builder.switch(builder.add(builder.mul(npv, _I64(4)), mdv), done)
