@@ -164,8 +164,8 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
       predecessor it read, which no other pixel reads. The vertical path at columns ``x + 1``, the
       diagonals from x -+ 1 at ``W + 2 + H - i + x + 1`` and ``2 (W + 2) + H + i + x + 1`` (chain row i:
       they move one column a row), the horizontal path's three columns after them: half the scratch
-      streams through the caches, and no line is fetched only to be overwritten (by hand, paired: the
-      sweeps 0.85x of the layout by parity).
+      streams through the caches, and no line is fetched only to be overwritten (faster than the layout by
+      parity: issue 21's note has the measurements).
     The image borders' columns, and every column before the first row, hold zeros and minimum 0: a
     path's first pixel then gets ``L = C`` from the recurrence, with no test in the pixel loop (the
     horizontal path's minimum is carried along the row from 0). WTA:
