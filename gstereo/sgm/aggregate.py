@@ -117,6 +117,19 @@ AHEAD = 12  # the pixels on a chain's way between a pixel and the one whose cost
 
 
 @njit(cache=True, inline="always")
+def _what(mode, packed, want_right):
+    """What a sweep's :func:`.simd.chain_pixel` does with the chain's sum in ``mode``: STORE, ADD, or (WTA)
+    SUMS (float32), KEYS (uint16 with the right view), MINS (uint16 without it)."""
+    return mode if mode != WTA else (SUMS if not packed else KEYS if want_right else MINS)
+
+
+@njit(cache=True, inline="always")
+def _by_rows(what):
+    """Whether rows of whole vectors go through :func:`.simd.chain_row` (no per-pixel WTA work)."""
+    return what == STORE or what == ADD or what == MINS
+
+
+@njit(cache=True, inline="always")
 def _path_tail(B, src, dst, cost, co, d0, D, P1, pm, jump, m):
     """One path at one pixel for ``d0 <= d < D`` (:func:`.simd.chain_pixel` did the ones
     before): ``B[dst + 1 + d] = C(d) + min(L(d), L(d -+ 1) + P1, jump) - pm`` with ``L = B[src + 1 + d]``,
@@ -197,8 +210,8 @@ def _sweep(cost, P1, p2, ndir, forward, big, i0, i1, mode, S, left, right, subpi
     kb_r, below_r, above_r = np.empty(W, np.uint32), np.empty(W, S.dtype), np.empty(W, S.dtype)
     nv = D // lanes(Bf)
     d0 = nv * lanes(Bf)
-    what = mode if mode != WTA else (SUMS if not packed else KEYS if want_right else MINS)
-    whole = d0 == D and what != SUMS and what != KEYS  # each row in one kernel (.simd.chain_row)
+    what = _what(mode, packed, want_right)
+    whole = d0 == D and _by_rows(what)  # each row in one kernel
     for i in range(i0, i1):
         y = i if forward else H - 1 - i
         cur, prv = i % 2, (i + 1) % 2
@@ -375,8 +388,8 @@ def _run(cost, P1, p2, paths, big, split, mode, S1, S2, subpixel, want_right=Tru
     K, dt = ndir + 1, sum_dtype(cost.dtype)
     packed = dt == np.uint16
     # in place where both calls sweep whole rows (.simd.chain_row): whole vectors, and no per-pixel WTA
-    last = STORE if not split else mode if mode != WTA else (MINS if packed and not want_right else KEYS)
-    inplace = D % (VECTOR_BYTES // dt.itemsize) == 0 and last in (STORE, ADD, MINS)
+    last = _what(mode if split else STORE, packed, want_right)
+    inplace = D % (VECTOR_BYTES // dt.itemsize) == 0 and _by_rows(last)
     # per chain: columns (see _sweep) of sentinel + D + sentinel values, padded so that every column's
     # values start a 32-byte boundary, and one more column (chain_row reads a vector past the last)
     cols = (3 * (W + 2) + 2 * H + 3 if ndir == 3 else W + 5) if inplace else 2 * K * (W + 2)
